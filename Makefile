@@ -1,0 +1,45 @@
+# legoeca — every target is idempotent.
+VENV   ?= .venv
+PY     := $(VENV)/bin/python
+PIP    := $(PY) -m pip
+STAMP  := $(VENV)/.installed
+DEMO   ?= demo-out
+APT_PKGS := libosmesa6 libegl1 libegl-mesa0 libgl1-mesa-dri libgl1
+
+.PHONY: install system-deps test lint demo perf clean
+
+install: $(STAMP)
+
+# Mesa's offscreen GL (OSMesa and EGL on llvmpipe); skipped when already present.
+system-deps:
+	@if ! ldconfig -p | grep -q libOSMesa; then \
+	  echo "installing Mesa offscreen GL: $(APT_PKGS)"; \
+	  SUDO=$$( [ "$$(id -u)" = 0 ] || echo sudo ); \
+	  $$SUDO apt-get update -qq && DEBIAN_FRONTEND=noninteractive $$SUDO apt-get install -y -qq $(APT_PKGS); \
+	fi
+
+$(STAMP): pyproject.toml Makefile | system-deps
+	test -x $(PY) || python3 -m venv $(VENV)
+	$(PIP) install -q --upgrade pip
+	$(PIP) install -q torch==2.13.0
+	$(PIP) install -q -e '.[test,torch]'
+	# pyrender pins PyOpenGL==3.1.0; its real needs are in pyproject.toml.
+	$(PIP) install -q --no-deps pyrender==0.1.45
+	touch $(STAMP)
+
+lint: install
+	$(VENV)/bin/ruff check legoeca benchmark tests perf
+	$(VENV)/bin/ruff format --check legoeca benchmark tests perf
+
+test: install lint
+	$(VENV)/bin/pytest
+
+demo: install
+	$(VENV)/bin/legoeca doctor
+	$(VENV)/bin/legoeca render-manual --seed 0 --out $(DEMO)/manual-0
+
+perf: install
+	@for f in perf/perf_*.py; do echo "== $$f"; $(PY) $$f || exit 1; done
+
+clean:
+	rm -rf $(VENV) $(DEMO) .pytest_cache

@@ -1,0 +1,113 @@
+"""The manual camera: orthographic, looking at the model from an elevation and an azimuth.
+
+One definition serves the renderer (as an OpenGL camera pose) and the assembler (as a numpy
+projection), so what the assembler lifts is exactly what the renderer drew.
+World units are LDU with y up (FACTS §1).
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+DEFAULT_ELEVATION = 30.0
+DEFAULT_AZIMUTH = 225.0
+DEFAULT_SIZE = 512
+
+
+@dataclass(frozen=True)
+class Camera:
+    """Orthographic camera: `target` (LDU) seen from (`elevation`, `azimuth`) degrees.
+
+    `half_extent` is the half-width of the view in LDU (pyrender's xmag = ymag); the image
+    is `width` x `height` pixels, square pixels assumed (width == height by default).
+    """
+
+    target: tuple[float, float, float]
+    half_extent: float
+    elevation: float = DEFAULT_ELEVATION
+    azimuth: float = DEFAULT_AZIMUTH
+    width: int = DEFAULT_SIZE
+    height: int = DEFAULT_SIZE
+    distance: float = 4000.0
+
+    @property
+    def direction(self) -> np.ndarray:
+        """Unit vector from the target towards the eye."""
+        el, az = np.radians(self.elevation), np.radians(self.azimuth)
+        return np.array([np.cos(el) * np.cos(az), np.sin(el), np.cos(el) * np.sin(az)])
+
+    def pose(self) -> np.ndarray:
+        """Camera-to-world 4x4 (OpenGL: the camera looks down its -z, +y is up)."""
+        back = self.direction
+        right = np.cross([0.0, 1.0, 0.0], back)
+        right /= np.linalg.norm(right)
+        up = np.cross(back, right)
+        pose = np.eye(4)
+        pose[:3, 0], pose[:3, 1], pose[:3, 2] = right, up, back
+        pose[:3, 3] = np.asarray(self.target, dtype=float) + self.distance * back
+        return pose
+
+    def view(self) -> np.ndarray:
+        """World-to-camera 4x4."""
+        return np.linalg.inv(self.pose())
+
+    @property
+    def ymag(self) -> float:
+        return self.half_extent * self.height / max(self.width, self.height)
+
+    @property
+    def xmag(self) -> float:
+        return self.half_extent * self.width / max(self.width, self.height)
+
+    def project(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """World points (N, 3) in LDU -> pixel coordinates (N, 2) as (col, row), and depth (N,).
+
+        Pixel (0, 0) is the top-left corner of the top-left pixel; depth grows away from the eye.
+        """
+        pts = np.asarray(points, dtype=float).reshape(-1, 3)
+        cam = pts @ self.view()[:3, :3].T + self.view()[:3, 3]
+        col = (cam[:, 0] / self.xmag + 1.0) * 0.5 * self.width
+        row = (1.0 - cam[:, 1] / self.ymag) * 0.5 * self.height
+        return np.stack([col, row], axis=1), -cam[:, 2]
+
+    @property
+    def ldu_per_pixel(self) -> float:
+        return 2.0 * self.xmag / self.width
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict) -> Camera:
+        d = dict(d)
+        d["target"] = tuple(float(v) for v in d["target"])
+        return cls(**d)
+
+    @classmethod
+    def fit(
+        cls,
+        bbox_min: np.ndarray,
+        bbox_max: np.ndarray,
+        *,
+        elevation: float = DEFAULT_ELEVATION,
+        azimuth: float = DEFAULT_AZIMUTH,
+        width: int = DEFAULT_SIZE,
+        height: int = DEFAULT_SIZE,
+        margin: float = 1.1,
+    ) -> Camera:
+        """The camera that frames an axis-aligned box (LDU), centred, with a margin."""
+        lo, hi = np.asarray(bbox_min, float), np.asarray(bbox_max, float)
+        centre = (lo + hi) / 2.0
+        probe = cls(tuple(centre), 1.0, elevation, azimuth, width, height)
+        corners = np.array(
+            [[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])]
+        )
+        cam = corners @ probe.view()[:3, :3].T + probe.view()[:3, 3]
+        extent = float(np.max(np.abs(cam[:, :2]))) * margin
+        extent = max(extent, 40.0)
+        distance = float(np.linalg.norm(hi - lo)) + 2000.0
+        return cls(
+            tuple(float(c) for c in centre), extent, elevation, azimuth, width, height, distance
+        )

@@ -1,0 +1,5 @@
+"""Errors a user can cause: the CLI prints their one-line message and exits non-zero."""
+
+
+class UserError(Exception):
+    """A mistake in the user's input: a bad option, file, field or value, named in the message."""

@@ -1,0 +1,153 @@
+"""Noise added to the manual image before the assembler sees it (FACTS §6).
+
+Two models:
+- `gaussian` (default): Gaussian noise drawn in floating point, added, rounded and clipped
+  to 0..255. This is what the paper describes.
+- `scanet-uint8`: the reference code's bug, kept only to reproduce its data. The float noise
+  is cast to uint8 *before* it is added, so a negative sample -s wraps to 256 - s; the
+  addition then saturates at 255 (as `cv2.add` does), so every pixel that drew a negative
+  sample turns (nearly) white: salt noise rather than Gaussian noise. The wrap is done
+  explicitly (floor modulo 256) because numpy's float-to-uint8 cast of negative values is
+  platform dependent.
+
+Sigma and mean are in 0..255 intensity units. Each example records its parameters
+(`model`, `sigma`, `mean`). The default sigma distribution lives in `DEFAULT_SIGMA` below:
+change it there (or pass `--noise`) to tune the dataset's error mix.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from .errors import UserError
+
+MODELS = ("gaussian", "scanet-uint8")
+# The one place to tune the default noise: sigma drawn uniformly from this range (0..255 units).
+DEFAULT_SIGMA = (10.0, 80.0)
+DEFAULT_MEAN = 0.0
+DEFAULT_COPIES = (3, 5)
+
+
+@dataclass(frozen=True)
+class NoiseConfig:
+    """How noisy copies of a manual image are made: model, sigma distribution, mean, copies.
+
+    Sigma is uniform over [sigma_min, sigma_max], or, when `levels` is given, one of the
+    levels with equal probability. `copies_min..copies_max` noisy copies per step (inclusive).
+    """
+
+    model: str = "gaussian"
+    sigma_min: float = DEFAULT_SIGMA[0]
+    sigma_max: float = DEFAULT_SIGMA[1]
+    levels: tuple[float, ...] | None = None
+    mean: float = DEFAULT_MEAN
+    copies_min: int = DEFAULT_COPIES[0]
+    copies_max: int = DEFAULT_COPIES[1]
+
+    def __post_init__(self) -> None:
+        if self.model not in MODELS:
+            raise UserError(f"noise model {self.model!r} is not one of {', '.join(MODELS)}")
+        if not 0 <= self.sigma_min <= self.sigma_max:
+            raise UserError(f"noise sigma range {self.sigma_min}-{self.sigma_max} must satisfy "
+                            "0 <= min <= max")
+        if self.levels is not None:
+            object.__setattr__(self, "levels", tuple(float(v) for v in self.levels))
+            if not self.levels or min(self.levels) < 0:
+                raise UserError(f"noise sigma levels {list(self.levels)} must be non-negative")
+        if not 1 <= self.copies_min <= self.copies_max:
+            raise UserError(f"noise copies {self.copies_min}-{self.copies_max} must satisfy "
+                            "1 <= min <= max")
+
+    @classmethod
+    def parse(cls, text: str) -> NoiseConfig:
+        """`MODEL[:key=value,...]`, keys `sigma` (A, A-B or A/B/C), `mean`, `copies` (A or A-B).
+
+        Examples: `gaussian`, `gaussian:sigma=10-80`, `gaussian:sigma=20/40/60,copies=3-5`,
+        `scanet-uint8:sigma=30`. A bad value raises UserError naming it.
+        """
+        model, _, rest = text.strip().partition(":")
+        if model not in MODELS:
+            raise UserError(f"--noise {text!r}: model {model!r} is not one of "
+                            f"{', '.join(MODELS)}")
+        kw: dict = {"model": model}
+        for item in filter(None, (s.strip() for s in rest.split(","))):
+            key, eq, value = item.partition("=")
+            try:
+                if not eq:
+                    raise ValueError
+                if key == "sigma":
+                    if "/" in value:
+                        kw["levels"] = tuple(float(v) for v in value.split("/"))
+                    else:
+                        lo, hi = _range(value, float)
+                        kw["sigma_min"], kw["sigma_max"] = lo, hi
+                elif key == "mean":
+                    kw["mean"] = float(value)
+                elif key == "copies":
+                    kw["copies_min"], kw["copies_max"] = _range(value, int)
+                else:
+                    raise UserError(f"--noise {text!r}: unknown key {key!r} "
+                                    "(use sigma, mean, copies)")
+            except ValueError:
+                raise UserError(f"--noise {text!r}: bad value in {item!r}") from None
+        try:
+            return cls(**kw)
+        except UserError as exc:
+            raise UserError(f"--noise {text!r}: {exc}") from None
+
+    def to_dict(self) -> dict:
+        d = asdict(self)
+        d["levels"] = None if self.levels is None else list(self.levels)
+        return d
+
+    @classmethod
+    def from_dict(cls, d: dict) -> NoiseConfig:
+        d = dict(d)
+        if d.get("levels") is not None:
+            d["levels"] = tuple(d["levels"])
+        return cls(**d)
+
+    def sample_sigma(self, rng: np.random.Generator) -> float:
+        """One sigma from the configured distribution."""
+        if self.levels is not None:
+            return float(self.levels[int(rng.integers(len(self.levels)))])
+        return float(rng.uniform(self.sigma_min, self.sigma_max))
+
+    def sample_copies(self, rng: np.random.Generator) -> int:
+        """How many noisy copies of one step image to make."""
+        return int(rng.integers(self.copies_min, self.copies_max + 1))
+
+
+def _range(value: str, kind):
+    """`A` or `A-B` -> (A, B) of the given type (a leading minus is a sign, not a range)."""
+    head, sep, tail = value[1:].partition("-")
+    if sep:
+        return kind(value[0] + head), kind(tail)
+    v = kind(value)
+    return v, v
+
+
+def add_noise(image: np.ndarray, rng: np.random.Generator, model: str, sigma: float,
+              mean: float = 0.0) -> np.ndarray:
+    """The uint8 image with noise of the given model, sigma and mean added (same shape)."""
+    if image.dtype != np.uint8:
+        raise ValueError(f"add_noise expects a uint8 image, got {image.dtype}")
+    noise = rng.standard_normal(image.shape, dtype=np.float32) * np.float32(sigma)
+    noise += np.float32(mean)
+    if model == "gaussian":
+        out = image.astype(np.float32) + noise
+        return np.clip(np.rint(out), 0, 255).astype(np.uint8)
+    if model == "scanet-uint8":
+        wrapped = np.mod(np.floor(noise), 256.0).astype(np.int16)  # the uint8 cast of the bug
+        return np.clip(image.astype(np.int16) + wrapped, 0, 255).astype(np.uint8)
+    raise ValueError(f"unknown noise model {model!r}")
+
+
+def apply_noise(image: np.ndarray, rng: np.random.Generator,
+                config: NoiseConfig) -> tuple[np.ndarray, dict]:
+    """Draw a sigma from the config, add that noise; return the noisy image and its params."""
+    sigma = config.sample_sigma(rng)
+    noisy = add_noise(image, rng, config.model, sigma, config.mean)
+    return noisy, {"model": config.model, "sigma": sigma, "mean": float(config.mean)}

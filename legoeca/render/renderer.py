@@ -1,0 +1,260 @@
+"""Offscreen renderer for manual-style images, depth and exact per-part instance masks.
+
+One `pyrender.OffscreenRenderer` and one persistent `pyrender.Scene` live as long as the
+`Renderer`; part meshes are uploaded once per trimesh object and reused. Each frame is a single
+segmentation pass (flat id colours, depth test on), from which `shading` derives the masks, the
+depth and the shaded, outlined colour image.
+"""
+
+from __future__ import annotations
+
+import weakref
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import trimesh
+from PIL import Image
+
+from legoeca.camera import Camera
+from legoeca.render import shading
+from legoeca.render.backend import select_backend
+from legoeca.render.fixes import import_pyrender
+
+CROP_MARGIN = 0.08  # fraction of the part's extent kept free around it in `render_part` crops
+_DEPTH_PAD = 1.0  # LDU kept free in front of / behind the scene's depth range
+
+
+@dataclass(eq=False)
+class RenderItem:
+    """One part to draw: a trimesh in LDU, its 4x4 pose in LDU, its RGB colour in 0..1."""
+
+    mesh: trimesh.Trimesh
+    transform: np.ndarray
+    color: tuple[float, float, float]
+
+
+@dataclass(eq=False)
+class RenderResult:
+    """What a render produced; fields that were not asked for are None.
+
+    color: (H, W, 3) uint8 manual-style image; depth: (H, W) float32 eye distance in LDU, 0 on
+    background; masks: (H, W) int16, index of the item in the input list, -1 on background.
+    """
+
+    color: np.ndarray | None = None
+    depth: np.ndarray | None = None
+    masks: np.ndarray | None = None
+
+
+@dataclass(eq=False)
+class _Uploaded:
+    """A trimesh converted to pyrender once, with one scene node per simultaneous use."""
+
+    ref: weakref.ref
+    mesh: Any  # pyrender.Mesh
+    corners: np.ndarray  # (8, 3) local bounding-box corners, for the depth range
+    nodes: list = field(default_factory=list)
+
+
+class Renderer:
+    """Reusable offscreen renderer of `RenderItem` lists seen through a `Camera`.
+
+    Not thread-safe; use one per process (joblib/loky workers each make their own). Meshes are
+    cached by object identity: do not modify a trimesh in place after rendering it.
+    """
+
+    def __init__(self, width: int = 512, height: int = 512, backend: str | None = None) -> None:
+        self.backend = select_backend(backend)
+        self._pr = import_pyrender(self.backend)
+        self.width, self.height = int(width), int(height)
+        self._offscreen = self._pr.OffscreenRenderer(self.width, self.height)
+        self._scene = self._pr.Scene(bg_color=(0.0, 0.0, 0.0, 1.0))
+        self._camera = self._pr.OrthographicCamera(xmag=1.0, ymag=1.0, znear=1.0, zfar=2.0)
+        self._camera_node = self._scene.add(self._camera)
+        self._uploaded: dict[int, _Uploaded] = {}
+
+    # -- lifetime -------------------------------------------------------------------------------
+
+    def close(self) -> None:
+        """Free the GL context and every uploaded mesh; the renderer cannot be used afterwards."""
+        if self._offscreen is not None:
+            self._offscreen.delete()
+            self._offscreen = None
+        self._uploaded.clear()
+
+    def __enter__(self) -> Renderer:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    # -- rendering ------------------------------------------------------------------------------
+
+    def render(
+        self,
+        items: Sequence[RenderItem],
+        camera: Camera,
+        *,
+        color: bool = True,
+        masks: bool = True,
+        depth: bool = True,
+    ) -> RenderResult:
+        """Render `items` through `camera`; compute only the outputs that are asked for."""
+        items = list(items)
+        seg_map, znear, zfar = self._stage(items, camera)
+        if not (color or masks or depth):
+            return RenderResult()
+        flags = self._pr.RenderFlags.SEG
+        if not (color or masks):
+            flags |= self._pr.RenderFlags.DEPTH_ONLY
+            lin = self._offscreen.render(self._scene, flags, seg_map)
+            return RenderResult(depth=shading.ortho_depth(lin, znear, zfar))
+        seg, lin = self._offscreen.render(self._scene, flags, seg_map)
+        z = shading.ortho_depth(lin, znear, zfar)
+        ids = shading.decode_ids(seg, len(items))
+        result = RenderResult(depth=z if depth else None, masks=ids if masks else None)
+        if color:
+            colors = np.array([it.color for it in items], np.float32).reshape(-1, 3)
+            result.color = shading.shade(ids, z, colors, camera)
+        return result
+
+    def render_part(
+        self,
+        item: RenderItem,
+        camera: Camera,
+        crop: int | None = None,
+        *,
+        color: bool = True,
+        masks: bool = False,
+        depth: bool = False,
+    ) -> RenderResult:
+        """One part alone at its pose through `camera`; with `crop`, a tight square around it
+        resized to `crop` x `crop` (the whole frame if the part is out of view)."""
+        full = self.render([item], camera, color=color, masks=masks or crop is not None, depth=depth)
+        if crop is None:
+            return full
+        box = _square_box(full.masks >= 0, CROP_MARGIN)
+        return RenderResult(
+            color=None if full.color is None else _crop_color(full.color, box, crop),
+            depth=None if full.depth is None else _crop_nearest(full.depth, box, crop, 0.0),
+            masks=_crop_nearest(full.masks, box, crop, -1) if masks else None,
+        )
+
+    # -- internals ------------------------------------------------------------------------------
+
+    def _stage(
+        self, items: list[RenderItem], camera: Camera
+    ) -> tuple[dict[Any, np.ndarray], float, float]:
+        """Pose one scene node per item and the camera; return the id colours and depth range."""
+        if self._offscreen is None:
+            raise RuntimeError("Renderer is closed")
+        if (camera.width, camera.height) != (self.width, self.height):
+            raise ValueError(
+                f"camera is {camera.width}x{camera.height} but the renderer is "
+                f"{self.width}x{self.height}"
+            )
+        if len(items) > shading.MAX_ITEMS:
+            raise ValueError(f"at most {shading.MAX_ITEMS} items per render")
+        self._drop_dead_meshes()
+        used: dict[int, int] = {}
+        seg_map: dict[Any, np.ndarray] = {}
+        corners = []
+        id_colors = shading.id_colors(len(items))
+        for i, item in enumerate(items):
+            entry = self._upload(item.mesh)
+            if entry is None:
+                continue
+            k = used.get(id(entry), 0)
+            used[id(entry)] = k + 1
+            if k == len(entry.nodes):
+                entry.nodes.append(self._scene.add(entry.mesh))
+            node = entry.nodes[k]
+            pose = np.asarray(item.transform, dtype=float)
+            self._scene.set_pose(node, pose)
+            seg_map[node] = id_colors[i]
+            corners.append(entry.corners @ pose[:3, :3].T + pose[:3, 3])
+        znear, zfar = _depth_range(corners, camera)
+        self._camera.xmag, self._camera.ymag = camera.xmag, camera.ymag
+        self._camera.znear, self._camera.zfar = znear, zfar
+        self._scene.set_pose(self._camera_node, camera.pose())
+        return seg_map, znear, zfar
+
+    def _upload(self, mesh: trimesh.Trimesh) -> _Uploaded | None:
+        """The cached pyrender mesh for this trimesh object, converting it on first use."""
+        entry = self._uploaded.get(id(mesh))
+        if entry is not None and entry.ref() is mesh:
+            return entry
+        if entry is not None:  # a dead mesh's id was reused
+            self._forget(id(mesh))
+        if len(mesh.faces) == 0:
+            return None
+        primitive = self._pr.Primitive(
+            positions=np.asarray(mesh.vertices, np.float32),
+            indices=np.asarray(mesh.faces, np.uint32),
+            mode=self._pr.constants.GLTF.TRIANGLES,
+        )
+        lo, hi = np.asarray(mesh.bounds, float)
+        corners = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1])
+                            for z in (lo[2], hi[2])])
+        entry = _Uploaded(weakref.ref(mesh), self._pr.Mesh(primitives=[primitive]), corners)
+        self._uploaded[id(mesh)] = entry
+        return entry
+
+    def _forget(self, key: int) -> None:
+        """Remove a cached mesh's nodes; pyrender frees its GL buffers on the next render."""
+        for node in self._uploaded.pop(key).nodes:
+            self._scene.remove_node(node)
+
+    def _drop_dead_meshes(self) -> None:
+        """Forget meshes whose trimesh has been garbage-collected."""
+        for key in [k for k, e in self._uploaded.items() if e.ref() is None]:
+            self._forget(key)
+
+
+def _depth_range(corners: list[np.ndarray], camera: Camera) -> tuple[float, float]:
+    """znear/zfar that just cover the items' bounding boxes (tight range = precise depth)."""
+    if not corners:
+        return max(camera.distance - 1.0, 1.0), camera.distance + 1.0
+    pts = np.concatenate(corners)
+    view = camera.view()
+    d = -(pts @ view[2, :3] + view[2, 3])
+    pad = _DEPTH_PAD + 0.01 * float(d.max() - d.min())
+    znear = max(float(d.min()) - pad, 1.0)
+    return znear, max(float(d.max()) + pad, znear + 1.0)
+
+
+def _square_box(mask: np.ndarray, margin: float) -> tuple[int, int, int]:
+    """(top, left, side) of a square around the True pixels, `margin` of their extent free."""
+    rows, cols = np.flatnonzero(mask.any(axis=1)), np.flatnonzero(mask.any(axis=0))
+    if rows.size == 0:
+        side = max(mask.shape)
+        return (mask.shape[0] - side) // 2, (mask.shape[1] - side) // 2, side
+    r0, r1, c0, c1 = rows[0], rows[-1] + 1, cols[0], cols[-1] + 1
+    side = int(np.ceil(max(r1 - r0, c1 - c0) * (1.0 + 2.0 * margin))) + 2
+    return int(round((r0 + r1 - side) / 2)), int(round((c0 + c1 - side) / 2)), side
+
+
+def _cut(img: np.ndarray, box: tuple[int, int, int], fill: float) -> np.ndarray:
+    """The square `box` of `img`, padded with `fill` where it leaves the image."""
+    top, left, side = box
+    out = np.full((side, side) + img.shape[2:], fill, img.dtype)
+    r0, c0 = max(top, 0), max(left, 0)
+    r1, c1 = min(top + side, img.shape[0]), min(left + side, img.shape[1])
+    if r1 > r0 and c1 > c0:
+        out[r0 - top : r1 - top, c0 - left : c1 - left] = img[r0:r1, c0:c1]
+    return out
+
+
+def _crop_color(img: np.ndarray, box: tuple[int, int, int], size: int) -> np.ndarray:
+    """Square crop of a colour image resized (bilinear, antialiased) to `size` x `size`."""
+    square = Image.fromarray(_cut(img, box, 255))
+    return np.asarray(square.resize((size, size), Image.Resampling.BILINEAR))
+
+
+def _crop_nearest(img: np.ndarray, box: tuple[int, int, int], size: int, fill: float) -> np.ndarray:
+    """Square crop resized by nearest-neighbour sampling (for ids and depth)."""
+    square = _cut(img, box, fill)
+    idx = ((np.arange(size) + 0.5) * (square.shape[0] / size)).astype(np.intp)
+    return square[idx][:, idx]

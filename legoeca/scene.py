@@ -1,0 +1,30 @@
+"""Placements → render items, and the clean manual images of a manual's steps."""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Iterator
+
+import numpy as np
+
+from .assembly import Placement
+from .colors import rgb
+from .manual import Manual
+from .parts import Catalog, default_catalog
+
+
+def scene_items(placements: Iterable[Placement], catalog: Catalog | None = None) -> list:
+    """One `RenderItem` per placement: the part's mesh at its pose, in its LDraw colour."""
+    from .render import RenderItem
+
+    catalog = catalog or default_catalog()
+    return [
+        RenderItem(catalog[p.part_id].mesh, p.pose.transform(), rgb(p.color)) for p in placements
+    ]
+
+
+def step_images(manual: Manual, renderer, catalog: Catalog | None = None) -> Iterator[np.ndarray]:
+    """The manual image of each step: the ground-truth model after that step (FACTS §5)."""
+    placed: list[Placement] = []
+    for step in manual.steps:
+        placed.extend(step.parts)
+        yield renderer.render(scene_items(placed, catalog), manual.camera).color

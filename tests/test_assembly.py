@@ -1,0 +1,104 @@
+"""Validity rules (FACTS §4), free connection points, pose equality and surface sampling."""
+
+import numpy as np
+import pytest
+
+from legoeca.assembly import Assembly, InvalidPlacement, Placement, Pose, pose_status
+from legoeca.parts import default_catalog
+
+
+def shape_with(*placements):
+    return Assembly.from_placements([Placement(pid, Pose(*p), 4) for pid, p in placements])
+
+
+def test_overlap_rejected():
+    a = shape_with(("3001", (0, 0, 0, 0)))
+    assert a.check("3005", Pose(0.5, 0, 0.5, 0)) == "overlaps the shape"
+
+
+def test_floating_part_rejected():
+    a = shape_with(("3001", (0, 0, 0, 0)))
+    assert "floating" in a.check("3005", Pose(5, 6, 5, 0))
+
+
+def test_part_locked_on_studs_accepted():
+    a = shape_with(("3001", (0, 0, 0, 0)))
+    assert a.check("3005", Pose(0.5, 3, 1.5, 0)) is None
+    assert a.check("3003", Pose(0, 3, 1, 0)) is None
+
+
+def test_half_stud_offset_on_a_two_wide_part_accepted():
+    # a 1x2 plate's studs at z = +-0.5 go into the tubes of a 2x4 brick centred half a
+    # stud off the plate's own lattice
+    a = shape_with(("3023", (0, 0, 0, 0)))
+    assert a.check("3001", Pose(0, 1, 0.5, 0)) is None
+    a.add(Placement("3001", Pose(0, 1, 0.5, 0), 1))
+    # and a 2x2 brick centred on a 1x1 brick's stud
+    b = shape_with(("3005", (0, 0, 0, 0)))
+    assert b.check("3003", Pose(0, 3, 0, 0)) is None
+
+
+def test_touching_studs_without_lock_rejected():
+    a = shape_with(("3001", (0, 0, 0, 0)))
+    # a 1x1 brick centred between four studs sits on them without an anti-stud to meet them
+    assert "does not lock" in a.check("3005", Pose(0, 3, 0, 0))
+    # a 2x2 brick shifted half a stud leaves a stud under its wall
+    assert "does not lock" in a.check("3003", Pose(0.5, 3, 1, 0))
+
+
+def test_tile_gives_nothing_to_lock_onto():
+    a = shape_with(("3001", (0, 0, 0, 0)), ("3068b", (0, 3, 1, 0)))
+    assert "floating" in a.check("3005", Pose(0.5, 4, 0.5, 0))
+
+
+def test_lock_from_under():
+    # a 2x4 plate overhanging a 1x1 brick; a 1x1 plate can lock under the overhang
+    a = shape_with(("3005", (0, 0, 0, 0)), ("3020", (0.5, 3, 1.5, 0)))
+    free_anti = set(map(tuple, a.free_antistuds().tolist()))
+    assert (0, 3, 0) not in free_anti  # used by the brick's stud
+    assert (0, 3, 2) in free_anti  # half studs: (x=0, y=3, z=1)
+    assert a.check("3024", Pose(0, 2, 1, 0)) is None
+    assert "floating" in a.check("3024", Pose(0, 1, 1, 0))
+
+
+def test_used_connection_points_stop_being_free():
+    a = shape_with(("3001", (0, 0, 0, 0)))
+    assert len(a.free_studs()) == 8
+    a.add(Placement("3005", Pose(0.5, 3, 1.5, 0), 1))
+    assert len(a.free_studs()) == 8  # one used, one new on top
+    assert (1, 3, 3) not in set(map(tuple, a.free_studs().tolist()))
+    assert (1, 6, 3) in set(map(tuple, a.free_studs().tolist()))
+
+
+def test_add_raises_with_reason():
+    a = shape_with(("3001", (0, 0, 0, 0)))
+    with pytest.raises(InvalidPlacement, match="overlaps"):
+        a.add(Placement("3001", Pose(0, 0, 0, 0), 1))
+
+
+def test_pose_status_uses_symmetry():
+    cat = default_catalog()
+    gt = Pose(1, 3, 1, 0)
+    assert pose_status(cat["3003"], Pose(1, 3, 1, 1), gt) == "correct"
+    assert pose_status(cat["3001"], Pose(1, 3, 1, 2), gt) == "correct"
+    assert pose_status(cat["3001"], Pose(1, 3, 1, 1), gt) == "rotation"
+    assert pose_status(cat["3040b"], Pose(1, 3, 1, 2), gt) == "rotation"
+    assert pose_status(cat["3040b"], Pose(1.5, 3, 1, 0), gt) == "position"
+    assert pose_status(cat["3040b"], Pose(1.5, 3, 1, 1), gt) == "both"
+    assert pose_status(cat["3005"], Pose(1, 4, 1, 0), gt) == "position"
+
+
+def test_pose_rejects_off_lattice_values():
+    with pytest.raises(ValueError):
+        Pose(0.25, 0, 0, 0)
+
+
+def test_occupancy_and_surface_points():
+    a = shape_with(("3001", (0, 0, 0, 0)))
+    occ = a.occupancy()
+    assert occ.shape == (130, 130, 130) and occ.sum() == 192
+    assert occ[65, 16, 65] and not occ[65, 22, 65]
+    pts = a.surface_points(per_part=500, seed=1)
+    assert pts.shape == (500, 3)
+    assert np.array_equal(pts, a.surface_points(per_part=500, seed=1))
+    assert pts[:, 1].min() >= 0 and pts[:, 1].max() <= 28.0 + 1e-6

@@ -269,6 +269,18 @@ class Assembly:
             his.append(world.max(0))
         return np.min(los, axis=0), np.max(his, axis=0)
 
+    def vertices_ldu(self) -> np.ndarray:
+        """Every part mesh's vertices in world LDU (what a camera must frame)."""
+        if not self.placements:
+            return np.array([[-20.0, 0.0, -20.0], [20.0, 24.0, 20.0]])
+        return np.concatenate(
+            [
+                self.catalog[p.part_id].mesh.vertices @ p.pose.rotation().T
+                + p.pose.translation_ldu()
+                for p in self.placements
+            ]
+        )
+
     def surface_points(self, per_part: int = 10_000, seed: int = 0) -> np.ndarray:
         """Points sampled on every part's surface (LDU), seeded; for Chamfer distance."""
         import trimesh

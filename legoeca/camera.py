@@ -86,28 +86,38 @@ class Camera:
         return cls(**d)
 
     @classmethod
-    def fit(
+    def fit(cls, bbox_min: np.ndarray, bbox_max: np.ndarray, **kw) -> Camera:
+        """The camera that frames an axis-aligned box (LDU), centred, with a margin."""
+        lo, hi = np.asarray(bbox_min, float), np.asarray(bbox_max, float)
+        corners = np.array(
+            [[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])]
+        )
+        return cls.fit_points(corners, **kw)
+
+    @classmethod
+    def fit_points(
         cls,
-        bbox_min: np.ndarray,
-        bbox_max: np.ndarray,
+        points: np.ndarray,
         *,
         elevation: float = DEFAULT_ELEVATION,
         azimuth: float = DEFAULT_AZIMUTH,
         width: int = DEFAULT_SIZE,
         height: int = DEFAULT_SIZE,
-        margin: float = 1.1,
+        margin: float = 1.08,
+        min_half_extent: float = 40.0,
     ) -> Camera:
-        """The camera that frames an axis-aligned box (LDU), centred, with a margin."""
-        lo, hi = np.asarray(bbox_min, float), np.asarray(bbox_max, float)
-        centre = (lo + hi) / 2.0
-        probe = cls(tuple(centre), 1.0, elevation, azimuth, width, height)
-        corners = np.array(
-            [[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])]
-        )
-        cam = corners @ probe.view()[:3, :3].T + probe.view()[:3, 3]
-        extent = float(np.max(np.abs(cam[:, :2]))) * margin
-        extent = max(extent, 40.0)
+        """The camera whose view is centred on the points' projection and frames it tightly."""
+        pts = np.asarray(points, float).reshape(-1, 3)
+        lo, hi = pts.min(0), pts.max(0)
+        probe = cls(tuple(float(c) for c in (lo + hi) / 2), 1.0, elevation, azimuth, width, height)
+        view = probe.view()
+        cam = pts @ view[:3, :3].T + view[:3, 3]
+        cmin, cmax = cam[:, :2].min(0), cam[:, :2].max(0)
+        mid = (cmin + cmax) / 2
+        pose = probe.pose()
+        target = np.asarray(probe.target) + mid[0] * pose[:3, 0] + mid[1] * pose[:3, 1]
+        half = max(float(np.max(cmax - cmin)) / 2 * margin, min_half_extent)
         distance = float(np.linalg.norm(hi - lo)) + 2000.0
         return cls(
-            tuple(float(c) for c in centre), extent, elevation, azimuth, width, height, distance
+            tuple(float(c) for c in target), half, elevation, azimuth, width, height, distance
         )

@@ -109,5 +109,157 @@ def render_manual(seed: int, out: Path, size: int, backend: str | None) -> None:
     click.echo(f"manual {seed}: {len(manual.steps)} steps, {len(manual.placements)} parts -> {out}")
 
 
+@main.command()
+@click.option(
+    "--manuals",
+    type=int,
+    default=1429,
+    show_default=True,
+    help="How many manuals (1429 is the paper's scale, about 120k examples).",
+)
+@click.option(
+    "--out",
+    type=click.Path(file_okay=False, path_type=Path),
+    required=True,
+    help="Dataset folder (shards + manifest.json); an existing one is resumed.",
+)
+@click.option("--workers", type=int, default=None, help="Parallel shards [default: CPU cores].")
+@click.option("--seed", type=int, default=0, show_default=True, help="Master seed.")
+@click.option("--shard-size", type=int, default=16, show_default=True, help="Manuals per shard.")
+@click.option(
+    "--noise",
+    "noise_text",
+    default="gaussian",
+    show_default=True,
+    help="MODEL[:sigma=A-B|A/B/C,mean=M,copies=A-B]; models gaussian, scanet-uint8.",
+)
+@click.option(
+    "--assembler",
+    default="default",
+    show_default=True,
+    help="'default' or module:factory (factory(renderer) -> Assembler).",
+)
+@click.option(
+    "--image-size",
+    type=click.IntRange(64, 4096),
+    default=512,
+    show_default=True,
+    help="Manual image width and height in pixels.",
+)
+@click.option(
+    "--steps",
+    "steps_text",
+    default=None,
+    help="Steps per manual as MIN-MAX [default: the manual generator's 10-45].",
+)
+@click.option(
+    "--backend",
+    type=click.Choice(["egl", "osmesa"]),
+    default=None,
+    help="Offscreen GL backend (default: automatic, or $PYOPENGL_PLATFORM).",
+)
+@click.option(
+    "--progress/--no-progress", default=True, show_default=True, help="Show a progress bar."
+)
+@user_errors
+def generate(
+    manuals: int,
+    out: Path,
+    workers: int | None,
+    seed: int,
+    shard_size: int,
+    noise_text: str,
+    assembler: str,
+    image_size: int,
+    steps_text: str | None,
+    backend: str | None,
+    progress: bool,
+) -> None:
+    """Generate (or resume) LEGO-ECA: labelled assembler errors in HDF5 shards."""
+    from .generate import GenerateConfig, ManualFailed, default_workers, parse_steps, run_generate
+    from .manual import ManualConfig
+    from .noise import NoiseConfig
+
+    manual = ManualConfig(image_size=image_size, **parse_steps(steps_text))
+    config = GenerateConfig(
+        manuals=manuals,
+        seed=seed,
+        shard_size=shard_size,
+        noise=NoiseConfig.parse(noise_text),
+        manual=manual,
+        assembler=assembler,
+        workers=workers or default_workers(),
+        backend=backend,
+    )
+    try:
+        summary = run_generate(config, out, progress=progress, log=lambda m: click.echo(m))
+    except ManualFailed as exc:
+        click.echo(f"Error: {exc}", err=True)
+        sys.exit(1)
+    click.echo(summary.format())
+
+
+@main.command()
+@click.argument("folder", type=click.Path(file_okay=False, path_type=Path))
+@user_errors
+def validate(folder: Path) -> None:
+    """Check every shard of a dataset against its manifest (presence, sha256, schema, counts)."""
+    from .shards import validate as check
+
+    m = check(folder)
+    click.echo(
+        f"{folder}: OK, {len(m.shards)} shards, {sum(s.manuals for s in m.shards)} "
+        f"manuals, {m.examples} examples"
+    )
+
+
+@main.command()
+@click.argument("folder", type=click.Path(file_okay=False, path_type=Path))
+@click.option(
+    "--example",
+    "index",
+    type=click.IntRange(0),
+    default=0,
+    show_default=True,
+    help="Example number, counting from 0 over the whole dataset.",
+)
+@click.option(
+    "--out",
+    type=click.Path(dir_okay=False, path_type=Path),
+    required=True,
+    help="PNG file to write.",
+)
+@user_errors
+def show(folder: Path, index: int, out: Path) -> None:
+    """Draw one example: manual image, erroneous render, and each part with its label."""
+    from .show import show_example
+
+    show_example(folder, index, out)
+    click.echo(f"example {index} -> {out}")
+
+
+@main.command()
+@click.argument("folder", type=click.Path(file_okay=False, path_type=Path))
+@click.option(
+    "--out",
+    type=click.Path(file_okay=False, path_type=Path),
+    required=True,
+    help="Folder for fig3a/b/c (.png + .csv) and summary.json.",
+)
+@click.option(
+    "--allow-partial",
+    is_flag=True,
+    help="Report on the intact shards of an incomplete or damaged dataset.",
+)
+@user_errors
+def stats(folder: Path, out: Path, allow_partial: bool) -> None:
+    """Draw the paper's figure-3 distributions of a generated dataset, and write them as tables."""
+    from .stats import compute_stats, format_summary, write_stats
+
+    result = write_stats(compute_stats(folder, allow_partial=allow_partial), out)
+    click.echo(format_summary(result))
+    click.echo(f"wrote fig3a/b/c (.png, .csv) and summary.json to {out}")
+
+
 if __name__ == "__main__":
     main()

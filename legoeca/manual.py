@@ -229,10 +229,8 @@ def generate_manual(
             continue
         shape = work
         steps.append(Step(placed))
-    lo, hi = shape.bounds_ldu()
-    camera = Camera.fit(
-        lo,
-        hi,
+    camera = Camera.fit_points(
+        shape.vertices_ldu(),
         elevation=config.elevation,
         azimuth=config.azimuth,
         width=config.image_size,

@@ -50,13 +50,10 @@ def test_json_round_trip(manuals):
 
 def test_camera_frames_the_model(manuals):
     for m in manuals:
-        shape = m.shape_before(len(m.steps))
-        lo, hi = shape.bounds_ldu()
-        corners = np.array(
-            [[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])]
-        )
-        px, _ = m.camera.project(corners)
+        px, _ = m.camera.project(m.shape_before(len(m.steps)).vertices_ldu())
         assert px.min() >= 0 and px.max() <= m.camera.width
+        span = (px.max(0) - px.min(0)).max()
+        assert span > 0.85 * m.camera.width  # tight: the model fills the frame
 
 
 def test_bad_config_is_a_clear_error():

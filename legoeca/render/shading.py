@@ -20,8 +20,8 @@ LIGHT_UP, LIGHT_RIGHT, LIGHT_BACK = 1.0, -0.3, 0.45
 LINE_GREY = 0.12  # line colour on ordinary parts
 LINE_GREY_ON_DARK = 0.45  # line colour on parts darker than DARK_LUMA
 DARK_LUMA = 0.2
-CREASE_COS = float(np.cos(np.radians(35.0)))  # a normal turning by more than this draws a line
-JUMP_PIXELS = 2.0  # a depth step this many pixel-widths off the local slope draws a line
+CREASE_PIXELS = 0.4  # depth-slope change (pixel widths per pixel) that draws a crease line
+JUMP_PIXELS = 2.5  # depth change to a neighbour (pixel widths) that makes a step, not a crease
 MAX_ITEMS = 32766  # ids fit int16 masks (-1 = background)
 
 
@@ -57,105 +57,86 @@ def ortho_depth(lin: np.ndarray, znear: float, zfar: float) -> np.ndarray:
     return np.subtract(np.float32(f + n), q, dtype=np.float32)
 
 
-def _pairs(a: np.ndarray, axis: int) -> tuple[np.ndarray, np.ndarray]:
-    """Views of the first (left/upper) and second (right/lower) pixel of each neighbour pair."""
-    return (a[:, :-1], a[:, 1:]) if axis == 1 else (a[:-1], a[1:])
+_FAR = np.float32(1e30)  # depth given to background pixels, and "no same-item neighbour"
+_HUGE = np.float32(1e29)  # differences beyond this involve a missing neighbour
 
 
-def _mark(edge: np.ndarray, first: np.ndarray, second: np.ndarray, axis: int) -> None:
-    """OR pair marks into the per-pixel edge mask."""
-    e1, e2 = _pairs(edge, axis)
-    e1 |= first
-    e2 |= second
+def _cut(a: np.ndarray, axis: int, start: int, stop: int | None) -> np.ndarray:
+    """a[start:stop] along `axis` (0 or 1), as a view."""
+    return a[:, start:stop] if axis == 1 else a[start:stop]
 
 
-def _spread(
-    pair_values: np.ndarray, shape: tuple[int, ...], axis: int
-) -> tuple[np.ndarray, np.ndarray]:
-    """Pair values as per-pixel forward and backward arrays (inf where there is no pair)."""
-    fwd = np.full(shape, np.inf, np.float32)
-    bwd = np.full(shape, np.inf, np.float32)
-    f1, _ = _pairs(fwd, axis)
-    _, b2 = _pairs(bwd, axis)
-    f1[...] = pair_values
-    b2[...] = pair_values
-    return fwd, bwd
-
-
-def _gentler(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Elementwise the value of smaller magnitude; 0 where both are inf (missing)."""
-    g = np.where(np.abs(a) <= np.abs(b), a, b)
-    g[np.isinf(g)] = 0.0
-    return g
-
-
-def _slopes_and_lines(
-    ids: np.ndarray,
-    depth: np.ndarray,
-    far: np.ndarray,
-    fg: np.ndarray,
-    s: np.float32,
-    axis: int,
-    edge: np.ndarray,
+def _slope_and_lines(
+    ids: np.ndarray, far: np.ndarray, s: np.float32, axis: int, edge: np.ndarray
 ) -> np.ndarray:
-    """Per-pixel depth slope along `axis`; marks instance and depth-step lines into `edge`.
+    """Per-pixel depth slope along `axis`; ORs instance, crease and depth-step lines into `edge`.
 
-    The slope at a pixel is the gentler of its two one-sided differences within the same item,
-    so pixels next to an edge still get the slope of their own face.
+    `far` is the depth with background at _FAR. A pixel's slope is the gentler of its two
+    one-sided differences inside its own item, so pixels next to an edge keep the slope of their
+    own face (0 if it has no such neighbour). In an orthographic view a crease between two faces
+    is exactly a change of the depth slope, so lines inside an item come from the second
+    difference of depth: a moderate change is a crease (line on that pixel), a large one a step
+    (line on the nearer side only, where the second difference is positive).
     """
-    id1, id2 = _pairs(ids, axis)
-    z1, z2 = _pairs(far, axis)
-    dz1, dz2 = _pairs(depth, axis)
-    same = (id1 == id2) & _pairs(fg, axis)[0]
-    d = np.where(same, dz2 - dz1, np.float32(np.inf))
-    # Instance change: the line goes on the nearer pixel (background is infinitely far).
-    other = id1 != id2
+    id1, id2 = _cut(ids, axis, 0, -1), _cut(ids, axis, 1, None)
+    z1, z2 = _cut(far, axis, 0, -1), _cut(far, axis, 1, None)
+    same = id1 == id2
+    # q[k + 1] = difference of pair k (pixels k, k + 1) within one item, else _FAR; q[0] and
+    # q[-1] are _FAR. For pixel j, q[j + 1] is the forward and q[j] the backward difference.
+    shape = list(ids.shape)
+    shape[axis] += 1
+    q = np.full(shape, _FAR, np.float32)
+    np.subtract(z2, z1, out=_cut(q, axis, 1, -1), where=same)
+    aq = np.abs(q)
+    fwd, bwd = _cut(q, axis, 1, None), _cut(q, axis, 0, -1)
+    afwd, abwd = _cut(aq, axis, 1, None), _cut(aq, axis, 0, -1)
+    slope = np.where(afwd <= abwd, fwd, bwd)
+    slope[slope >= _HUGE] = 0.0
+    second = fwd - bwd
+    bend = np.abs(second)
+    line = (bend > CREASE_PIXELS * s) & (bend < _HUGE)
+    line &= (np.maximum(afwd, abwd) <= JUMP_PIXELS * s) | (second > 0)
+    edge |= line
+    # Instance change: the line goes on the nearer pixel (background is _FAR away).
+    other = ~same
     near1 = z1 <= z2
-    # Depth step inside one item: a large difference unlike both neighbouring pairs (a crease
-    # changes the slope once; a step is an outlier on both sides).
-    prev, nxt = _neighbours(d, axis)
-    big = JUMP_PIXELS * s
-    step = same & (np.abs(d) > big) & (np.abs(d - prev) > big) & (np.abs(d - nxt) > big)
-    away = d > 0
-    _mark(edge, (other & near1) | (step & away), (other & ~near1) | (step & ~away), axis)
-    fwd, bwd = _spread(d, ids.shape, axis)
-    return _gentler(fwd, bwd)
-
-
-def _neighbours(d: np.ndarray, axis: int) -> tuple[np.ndarray, np.ndarray]:
-    """For each pair, the values of the previous and next pair along `axis` (inf at the ends)."""
-    widths = [(0, 0), (1, 1)] if axis == 1 else [(1, 1), (0, 0)]
-    padded = np.pad(d, widths, constant_values=np.inf)
-    if axis == 1:
-        return padded[:, :-2], padded[:, 2:]
-    return padded[:-2], padded[2:]
+    _cut(edge, axis, 0, -1)[...] |= other & near1
+    _cut(edge, axis, 1, None)[...] |= other & ~near1
+    return slope
 
 
 def shade(ids: np.ndarray, depth: np.ndarray, colors: np.ndarray, camera: Camera) -> np.ndarray:
     """Manual-style RGB uint8 image: shaded item colours on white with dark edge lines.
 
     `ids` (H, W) int16 with -1 background, `depth` (H, W) float32 eye distance (0 background),
-    `colors` (n, 3) RGB in 0..1 per item.
+    `colors` (n, 3) RGB in 0..1 per item. Only the bounding box of the items is processed.
     """
-    s = np.float32(camera.ldu_per_pixel)
+    out = np.full(ids.shape + (3,), 255, np.uint8)
     fg = ids >= 0
-    far = np.where(fg, depth, np.float32(np.inf))
+    rows, cols = np.flatnonzero(fg.any(axis=1)), np.flatnonzero(fg.any(axis=0))
+    if rows.size == 0:
+        return out
+    box = np.s_[max(rows[0] - 1, 0) : rows[-1] + 2, max(cols[0] - 1, 0) : cols[-1] + 2]
+    ids = ids[box]
+    far = np.where(fg[box], depth[box], _FAR)
+    s = np.float32(camera.ldu_per_pixel)
     edge = np.zeros(ids.shape, bool)
-    gx = _slopes_and_lines(ids, depth, far, fg, s, 1, edge)
-    gy = _slopes_and_lines(ids, depth, far, fg, s, 0, edge)
-    # Camera-space normal of the depth surface (x right, y up, z towards the eye), unnormalised.
-    nx, ny = gx / s, gy / -s
-    inv_norm = 1.0 / np.sqrt(nx * nx + ny * ny + 1.0)
-    light = _camera_light(camera)
-    ndl = (nx * light[0] + ny * light[1] + light[2]) * inv_norm
-    intensity = np.float32(AMBIENT) + np.float32(DIFFUSE) * np.maximum(ndl, 0.0)
-    for axis in (1, 0):
-        (x1, x2), (y1, y2), (w1, w2) = _pairs(nx, axis), _pairs(ny, axis), _pairs(inv_norm, axis)
-        id1, id2 = _pairs(ids, axis)
-        cos = (x1 * x2 + y1 * y2 + 1.0) * w1 * w2
-        crease = (id1 == id2) & _pairs(fg, axis)[0] & (cos < CREASE_COS)
-        _pairs(edge, axis)[0][...] |= crease
-    return _compose(ids, intensity, edge, fg, colors)
+    gx = _slope_and_lines(ids, far, s, 1, edge)
+    gy = _slope_and_lines(ids, far, s, 0, edge)
+    # Camera-space normal (x right, y up, z towards the eye) is (gx / s, -gy / s, 1), normalised.
+    lx, ly, lz = _camera_light(camera) / np.float32(1.0)
+    ndl = gx * (lx / s)
+    ndl -= gy * (ly / s)
+    ndl += lz
+    gx *= gx
+    gy *= gy
+    gx += gy
+    gx *= 1.0 / (s * s)
+    gx += 1.0
+    np.sqrt(gx, out=gx)
+    ndl /= gx
+    out[box] = _compose(ids, ndl, edge, colors)
+    return out
 
 
 def _camera_light(camera: Camera) -> np.ndarray:
@@ -170,17 +151,23 @@ def _camera_light(camera: Camera) -> np.ndarray:
     return (pose[:3, :3].T @ world).astype(np.float32)
 
 
-def _compose(
-    ids: np.ndarray, intensity: np.ndarray, edge: np.ndarray, fg: np.ndarray, colors: np.ndarray
-) -> np.ndarray:
-    """Palette lookup x intensity on white, then line colour on edge pixels, as uint8."""
+_LEVELS = 256  # shading levels per item colour in the lookup table; one more for the line
+
+
+def _compose(ids: np.ndarray, ndl: np.ndarray, edge: np.ndarray, colors: np.ndarray) -> np.ndarray:
+    """One table lookup per pixel: (item, shading level or line) -> RGB uint8 (white for bg)."""
     colors = np.asarray(colors, np.float32).reshape(-1, 3)
+    levels = AMBIENT + DIFFUSE * np.linspace(0.0, 1.0, _LEVELS, dtype=np.float32)
     luma = colors @ np.array([0.299, 0.587, 0.114], np.float32)
-    lines = np.where(luma < DARK_LUMA, LINE_GREY_ON_DARK, LINE_GREY).astype(np.float32)
-    palette = np.vstack([np.ones((1, 3), np.float32), colors])
-    line_palette = np.concatenate([[1.0], lines]).astype(np.float32)
-    index = ids.astype(np.intp) + 1
-    value = np.where(fg, intensity, np.float32(1.0))
-    img = palette[index] * value[..., None]
-    img[edge] = line_palette[index[edge]][:, None]
-    return (img * 255.0 + 0.5).astype(np.uint8)
+    line = np.where(luma < DARK_LUMA, LINE_GREY_ON_DARK, LINE_GREY).astype(np.float32)
+    table = np.empty((len(colors) + 1, _LEVELS + 1, 3), np.float32)
+    table[0] = 1.0  # background
+    table[1:, :_LEVELS] = colors[:, None, :] * levels[None, :, None]
+    table[1:, _LEVELS] = line[:, None]
+    table = (table * 255.0 + 0.5).astype(np.uint8).reshape(-1, 3)
+    np.clip(ndl, 0.0, 1.0, out=ndl)
+    ndl *= _LEVELS - 1
+    index = ndl.astype(np.int32)  # truncation: a level in [0, _LEVELS - 1]
+    index[edge] = _LEVELS
+    index += ids * np.int32(_LEVELS + 1) + np.int32(_LEVELS + 1)
+    return np.take(table, index, axis=0)

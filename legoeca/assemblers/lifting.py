@@ -1,0 +1,57 @@
+"""MEPNet-style lifting (FACTS §4): candidate 3-D placements from connection alignments.
+
+Every pairing of one of the new part's connection points with a free connection point of the
+shape (its anti-studs on free studs, or its studs under free anti-studs) fixes a translation;
+each pairing is a vote for it, so a part seated on many studs gets many votes. Which of these
+translations the image supports is decided by the caller (`scoring`); here only geometry.
+Poses are rows (hx, y, hz, yaw): half studs, plates, half studs, quarter turns.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..assembly import Assembly
+from ..parts import Part
+from .templates import HALF_UNITS_LDU, Projection
+
+
+def connection_candidates(shape: Assembly, part: Part,
+                          yaws: list[int]) -> tuple[np.ndarray, np.ndarray]:
+    """Unique translations (C, 4) of (hx, y, hz, yaw) that mate a connection point of `part`
+    with a free one of `shape`, and the number of pairings that vote for each (C,)."""
+    free_s, free_a = shape.free_studs(), shape.free_antistuds()
+    rows = []
+    for yaw in yaws:
+        anti, stud = part.antistuds_at(yaw).astype(np.int32), part.studs_at(yaw).astype(np.int32)
+        for free, own in ((free_s, anti), (free_a, stud)):
+            if len(free) and len(own):
+                t = (free[:, None, :] - own[None, :, :]).reshape(-1, 3)
+                rows.append(np.column_stack([t, np.full(len(t), yaw, np.int32)]))
+    if not rows:
+        return np.zeros((0, 4), np.int32), np.zeros(0, np.int64)
+    poses, votes = np.unique(np.concatenate(rows), axis=0, return_counts=True)
+    keep = poses[:, 1] >= 0
+    return poses[keep], votes[keep]
+
+
+def ground_candidates(proj: Projection, evidence: np.ndarray, part: Part, yaws: list[int],
+                      radius: int) -> tuple[np.ndarray, np.ndarray]:
+    """Ground poses (y = 0) within `radius` half studs of the point on the part's mid-height
+    plane behind the centroid of the positive evidence (one vote each)."""
+    pos = evidence > 0.25
+    if pos.any():
+        rows, cols = np.nonzero(pos)
+        target = np.array([cols.mean() + 0.5, rows.mean() + 0.5])
+    else:
+        target = np.array([evidence.shape[1] / 2, evidence.shape[0] / 2])
+    y0 = part.spec.height * HALF_UNITS_LDU[1] / 2
+    rhs = target - proj.b - proj.a[:, 1] * y0
+    xz = np.linalg.lstsq(proj.a[:, [0, 2]], rhs, rcond=None)[0]
+    cx, cz = (int(round(v / HALF_UNITS_LDU[0])) for v in xz)
+    d = np.arange(-radius, radius + 1)
+    gx, gz = np.meshgrid(cx + d, cz + d, indexing="ij")
+    out = [np.column_stack([gx.ravel(), np.zeros(gx.size, int), gz.ravel(),
+                            np.full(gx.size, yaw)]) for yaw in yaws]
+    poses = np.concatenate(out).astype(np.int32)
+    return poses, np.ones(len(poses), np.int64)

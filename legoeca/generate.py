@@ -1,0 +1,481 @@
+"""Generate LEGO-ECA: manuals -> noisy step images -> assembler poses -> labels -> shards.
+
+`generate_manual_records(config, index)` is a pure function of (config, index): the manual
+seed comes from the master seed and the index through `numpy.random.SeedSequence`, and every
+random draw after it is seeded from the manual seed. `run_generate` writes shards of
+`shard_size` manuals in parallel (joblib/loky; each task builds its own renderer and assembler
+and is the one writer of its shard), so the bytes of every shard depend on the seed and the
+config only, never on the worker count. A rerun keeps the shards whose checksum matches the
+manifest and redoes the others.
+
+Scale: the default ManualConfig averages about 27 steps, with 3-5 (mean 4) noisy copies each,
+so 1429 manuals give about 1429 x 27 x 4 = 154k assembler answers before identical answers
+are dropped; the paper's ~120k examples correspond to dropping about a fifth as duplicates.
+The final summary extrapolates the run's own examples per manual to 1429 manuals.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import importlib
+import json
+import math
+import os
+import sys
+import threading
+import time
+from collections.abc import Callable, Iterator
+from dataclasses import asdict, dataclass, field, fields, replace
+from pathlib import Path
+
+import numpy as np
+
+from .assembly import STATUSES, Assembly, Placement, Pose
+from .assemblers.base import StepInput, StepPart
+from .errors import UserError
+from .labels import dedupe, match_and_label
+from .manual import ManualConfig, generate_manual
+from .noise import NoiseConfig, apply_noise
+from .parts import Catalog, default_catalog
+from .shards.manifest import Manifest, ShardEntry, legoeca_version, read_manifest
+from .shards.schema import (
+    MANIFEST,
+    SHARD_PATTERN,
+    SPLITS,
+    TEMP_SUFFIX,
+    ExampleRecord,
+    ManualRecord,
+    PartRecord,
+    StepRecord,
+    pack_occupancy,
+)
+from .shards.writer import ShardWriter, sha256_file
+
+PAPER_MANUALS = 1429
+_SPLIT_TAG, _NOISE_TAG, _COPIES_TAG = 0x5B17, 0x9015E, 0xC0B1E5
+
+
+@dataclass(frozen=True)
+class GenerateConfig:
+    """Everything that decides a dataset's content, plus how to run it (workers, backend)."""
+
+    manuals: int = PAPER_MANUALS
+    seed: int = 0
+    shard_size: int = 16
+    noise: NoiseConfig = field(default_factory=NoiseConfig)
+    manual: ManualConfig = field(default_factory=ManualConfig)
+    splits: tuple[float, float, float] = (0.8, 0.1, 0.1)  # train / val / test, by manual
+    part_crop: int = 128  # side of each part image, pixels
+    assembler: str = "default"  # "default" or "module:factory", factory(renderer) -> Assembler
+    workers: int = 1
+    backend: str | None = None  # offscreen GL backend; None = automatic
+
+    # run settings that do not change a byte of the output
+    RUN_ONLY = ("workers", "backend")
+
+    def __post_init__(self) -> None:
+        if self.manuals < 1:
+            raise UserError(f"--manuals must be at least 1, got {self.manuals}")
+        if self.shard_size < 1:
+            raise UserError(f"--shard-size must be at least 1, got {self.shard_size}")
+        if self.workers < 1:
+            raise UserError(f"--workers must be at least 1, got {self.workers}")
+        if self.seed < 0:
+            raise UserError(f"--seed must be non-negative, got {self.seed}")
+        if self.part_crop < 8:
+            raise UserError(f"part crop must be at least 8 pixels, got {self.part_crop}")
+        s = tuple(float(v) for v in self.splits)
+        if len(s) != 3 or min(s) < 0 or not math.isclose(sum(s), 1.0, abs_tol=1e-9):
+            raise UserError(f"split fractions {list(self.splits)} must be 3 non-negative "
+                            "numbers summing to 1")
+        object.__setattr__(self, "splits", s)
+
+    @property
+    def n_shards(self) -> int:
+        return math.ceil(self.manuals / self.shard_size)
+
+    def shard_manuals(self, shard: int) -> range:
+        """The manual indices shard `shard` holds."""
+        return range(shard * self.shard_size, min((shard + 1) * self.shard_size, self.manuals))
+
+    def to_dict(self) -> dict:
+        d = {f.name: getattr(self, f.name) for f in fields(self)}
+        d["noise"] = self.noise.to_dict()
+        d["manual"] = asdict(self.manual)
+        d["manual"]["parts_per_step"] = list(self.manual.parts_per_step)
+        d["splits"] = list(self.splits)
+        return d
+
+    def content_dict(self) -> dict:
+        """The config without run-only settings: what must match for a resume."""
+        return {k: v for k, v in self.to_dict().items() if k not in self.RUN_ONLY}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> GenerateConfig:
+        d = dict(d)
+        d["noise"] = NoiseConfig.from_dict(d["noise"])
+        m = dict(d["manual"])
+        m["parts_per_step"] = tuple(m["parts_per_step"])
+        d["manual"] = ManualConfig(**m)
+        d["splits"] = tuple(d["splits"])
+        return cls(**d)
+
+
+# ---------------------------------------------------------------------- seeds
+def manual_seed(master_seed: int, index: int) -> int:
+    """The seed of manual `index`: a SeedSequence of (master seed, index), as a 63-bit int."""
+    hi, lo = np.random.SeedSequence([master_seed, index]).generate_state(2, np.uint32)
+    return int((int(hi) << 32 | int(lo)) >> 1)
+
+
+def split_of(seed: int, fractions: tuple[float, float, float] = (0.8, 0.1, 0.1)) -> str:
+    """A manual's split, a deterministic function of its seed (splits are by manual)."""
+    u = int(np.random.SeedSequence([seed, _SPLIT_TAG]).generate_state(1)[0]) / 2.0**32
+    edges = np.cumsum(fractions)
+    return SPLITS[min(int(np.searchsorted(edges, u, side="right")), len(SPLITS) - 1)]
+
+
+def noise_rng(seed: int, step: int, copy: int) -> np.random.Generator:
+    """The generator of one noisy copy: `apply_noise(image, noise_rng(...), noise)` redraws it."""
+    return np.random.default_rng(np.random.SeedSequence([seed, step, copy, _NOISE_TAG]))
+
+
+# ---------------------------------------------------------------------- workers
+class ManualFailed(RuntimeError):
+    """Generating one manual failed: names the manual and the cause (the run stops)."""
+
+    def __init__(self, index: int, seed: int, cause: str) -> None:
+        super().__init__(index, seed, cause)
+        self.index, self.seed, self.cause = index, seed, cause
+
+    def __str__(self) -> str:
+        return f"manual {self.index} (seed {self.seed}) failed: {self.cause}"
+
+
+@dataclass
+class Worker:
+    """What one process needs to make records: catalog, renderer, assembler, time spent."""
+
+    catalog: Catalog
+    renderer: object
+    assembler: object
+    timings: dict[str, float] = field(default_factory=dict)
+
+    @contextlib.contextmanager
+    def timed(self, key: str) -> Iterator[None]:
+        t0 = time.perf_counter()
+        try:
+            yield
+        finally:
+            self.timings[key] = self.timings.get(key, 0.0) + time.perf_counter() - t0
+
+
+def build_assembler(name: str, renderer):
+    """The assembler called `name`: "default", or "module:factory" with factory(renderer)."""
+    if name == "default":
+        from .assemblers.default import DefaultAssembler
+
+        return DefaultAssembler(renderer=renderer)
+    module, sep, attr = name.partition(":")
+    if not sep:
+        raise UserError(f"--assembler {name!r}: use 'default' or 'module:factory'")
+    try:
+        factory = getattr(importlib.import_module(module), attr)
+    except (ImportError, AttributeError) as exc:
+        raise UserError(f"--assembler {name!r}: cannot load it ({exc})") from None
+    return factory(renderer)
+
+
+@contextlib.contextmanager
+def open_worker(config: GenerateConfig) -> Iterator[Worker]:
+    """A renderer sized for the manual images and the configured assembler, closed after."""
+    from .render import Renderer
+
+    size = config.manual.image_size
+    with Renderer(size, size, backend=config.backend) as renderer:
+        assembler = build_assembler(config.assembler, renderer)
+        try:
+            yield Worker(default_catalog(), renderer, assembler)
+        finally:
+            close = getattr(assembler, "close", None)
+            if close is not None:
+                close()
+
+
+# ---------------------------------------------------------------------- one manual
+def generate_manual_records(config: GenerateConfig, index: int,
+                            worker: Worker | None = None) -> ManualRecord:
+    """All records of manual `index`: a pure function of (config, index). `worker` only saves
+    building a renderer and assembler per call."""
+    if worker is None:
+        with open_worker(config) as w:
+            return generate_manual_records(config, index, w)
+    from .scene import scene_items, step_images
+
+    cat, renderer, camera = worker.catalog, worker.renderer, None
+    seed = manual_seed(config.seed, index)
+    with worker.timed("manual"):
+        manual = generate_manual(seed, config.manual, cat)
+    camera = manual.camera
+    with worker.timed("render"):
+        images = list(step_images(manual, renderer, cat))
+    shape = Assembly(cat)
+    steps = []
+    for k, step in enumerate(manual.steps):
+        truth = step.parts
+        listed = tuple(StepPart(p.part_id, p.color) for p in truth)
+        n_copies = config.noise.sample_copies(
+            np.random.default_rng(np.random.SeedSequence([seed, k, _COPIES_TAG])))
+        answers, noises = [], []
+        for c in range(n_copies):
+            noisy, params = apply_noise(images[k], noise_rng(seed, k, c), config.noise)
+            with worker.timed("assemble"):
+                poses = worker.assembler.assemble(
+                    StepInput(noisy, shape.copy(), listed, camera))
+            _check_answer(poses, len(truth))
+            answers.append(list(poses))
+            noises.append(params)
+        with worker.timed("label"):
+            ids = [p.part_id for p in truth]
+            keep = dedupe(cat, ids, answers)
+            labelled = [match_and_label(cat, truth, answers[c]) for c in keep]
+            before = pack_occupancy(shape.grid)
+        examples = []
+        for c, labels in zip(keep, labelled, strict=True):
+            predicted = [Placement(p.part_id, pose, p.color)
+                         for p, pose in zip(truth, answers[c], strict=True)]
+            with worker.timed("render"):
+                render = renderer.render(scene_items(shape.placements + predicted, cat), camera,
+                                         masks=False, depth=False).color
+                crops = [renderer.render_part(item, camera, crop=config.part_crop).color
+                         for item in scene_items(predicted, cat)]
+            with worker.timed("label"):
+                after = shape.copy()
+                for p in predicted:
+                    after.add(p, check=False)
+                occ_after = pack_occupancy(after.grid)
+            parts = [PartRecord(p.part_id, cat[p.part_id].spec.kind, p.color, lab.predicted,
+                                lab.correct, lab.status, lab.truth_index, crop)
+                     for p, lab, crop in zip(truth, labels, crops, strict=True)]
+            examples.append(ExampleRecord(c, noises[c], parts, render, occ_after))
+        steps.append(StepRecord(k, images[k], list(truth),
+                                [cat[p.part_id].spec.kind for p in truth], before, examples))
+        for p in truth:
+            shape.add(p, check=False)
+    return ManualRecord(index, seed, split_of(seed, config.splits), manual.to_json(), steps)
+
+
+def _check_answer(poses, n: int) -> None:
+    """The assembler must answer one Pose per listed part."""
+    if len(poses) != n or not all(isinstance(p, Pose) for p in poses):
+        raise ValueError(f"the assembler answered {poses!r} for {n} parts")
+
+
+# ---------------------------------------------------------------------- one shard
+def make_shard(config: GenerateConfig, shard: int, out_dir: Path,
+               progress=None) -> tuple[ShardEntry, dict[str, float]]:
+    """Write shard `shard` (its manuals in index order) and return its manifest entry and the
+    time spent per stage. `progress`, if given, gets `put(1)` after each manual."""
+    out_dir = Path(out_dir)
+    path = out_dir / SHARD_PATTERN.format(shard)
+    attrs = {"shard": shard, "legoeca_version": legoeca_version(), "seed": config.seed,
+             "config": json.dumps(config.content_dict(), sort_keys=True)}
+    statuses = dict.fromkeys(STATUSES, 0)
+    all_ok = 0
+    indices = config.shard_manuals(shard)
+    with open_worker(config) as worker, ShardWriter(path, attrs) as writer:
+        for index in indices:
+            try:
+                rec = generate_manual_records(config, index, worker)
+            except Exception as exc:  # the run must stop and say which manual and why
+                seed = manual_seed(config.seed, index)
+                raise ManualFailed(index, seed, f"{type(exc).__name__}: {exc}") from exc
+            with worker.timed("write"):
+                writer.add_manual(rec)
+            for s in rec.steps:
+                for ex in s.examples:
+                    all_ok += ex.all_correct
+                    for p in ex.parts:
+                        statuses[p.status] += 1
+            if progress is not None:
+                progress.put(1)
+        with worker.timed("write"):
+            info = writer.close()
+    entry = ShardEntry(shard, info.file, indices.start, info.manuals, info.steps, info.examples,
+                       info.sha256, statuses, all_ok)
+    return entry, dict(worker.timings)
+
+
+# ---------------------------------------------------------------------- the run
+@dataclass
+class Summary:
+    """What a run made: counts, status shares, time, and the shards it kept or redid."""
+
+    manuals: int
+    steps: int
+    examples: int
+    statuses: dict[str, int]
+    all_correct: int
+    seconds: float
+    kept: list[int]
+    made: list[int]
+    timings: dict[str, float]
+    out_dir: Path
+
+    def format(self) -> str:
+        parts = sum(self.statuses.values()) or 1
+        shares = ", ".join(f"{s} {100 * self.statuses.get(s, 0) / parts:.1f}%" for s in STATUSES)
+        per_manual = self.examples / max(self.manuals, 1)
+        rate = len(self.made) and self.examples_made / max(self.seconds, 1e-9)
+        lines = [
+            f"{self.out_dir}: {self.manuals} manuals, {self.steps} steps, {self.examples} "
+            f"examples ({self.examples / max(self.steps, 1):.2f} per step, "
+            f"{100 * self.all_correct / max(self.examples, 1):.1f}% all correct)",
+            f"part statuses: {shares}",
+            f"time {self.seconds:.1f} s ({rate:.2f} examples/s); shards made "
+            f"{len(self.made)}, kept {len(self.kept)}",
+            f"scale: {per_manual:.1f} examples per manual -> about "
+            f"{per_manual * PAPER_MANUALS / 1000:.0f}k at --manuals {PAPER_MANUALS} "
+            "(paper: ~120k)",
+        ]
+        return "\n".join(lines)
+
+    examples_made: int = 0
+
+
+def _prepare_out_dir(out_dir: Path) -> None:
+    """Create the folder and prove it is writable; UserError otherwise."""
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+        probe = out_dir / (".write-test" + TEMP_SUFFIX)
+        probe.write_bytes(b"")
+        probe.unlink()
+    except OSError as exc:
+        raise UserError(f"cannot write to {out_dir}: {exc.strerror or exc}") from None
+
+
+def _resume_plan(config: GenerateConfig, out_dir: Path,
+                 log: Callable[[str], None]) -> Manifest:
+    """The manifest to continue from: finished shards whose bytes still match are kept."""
+    fresh = Manifest(config.to_dict(), config.seed, config.n_shards)
+    if not (out_dir / MANIFEST).exists():
+        return fresh
+    old = read_manifest(out_dir)
+    old_content = {k: v for k, v in old.config.items() if k not in GenerateConfig.RUN_ONLY}
+    if old_content != config.content_dict() or old.seed != config.seed:
+        diff = sorted(k for k in set(old_content) | set(config.content_dict())
+                      if old_content.get(k) != config.content_dict().get(k))
+        raise UserError(f"{out_dir} holds a dataset made with another config "
+                        f"({', '.join(diff) or 'seed'} differ); use a new --out or empty it")
+    kept, redo = [], []
+    for e in sorted(old.shards, key=lambda s: s.index):
+        path = out_dir / e.file
+        if e.index < config.n_shards and path.is_file() and sha256_file(path) == e.sha256:
+            kept.append(e)
+        else:
+            redo.append(e.index)
+    fresh.shards = kept
+    todo = config.n_shards - len(kept)
+    log(f"resuming {out_dir}: keeping {len(kept)} complete shards, "
+        f"making {todo} ({len(redo)} of them damaged or missing: {redo})" if redo else
+        f"resuming {out_dir}: keeping {len(kept)} complete shards, making {todo}")
+    return fresh
+
+
+def _stderr(msg: str) -> None:
+    print(msg, file=sys.stderr)
+
+
+def run_generate(config: GenerateConfig, out_dir: Path | str, progress: bool = True,
+                 log: Callable[[str], None] = _stderr) -> Summary:
+    """Generate (or finish) the dataset in `out_dir`; return the summary of what it holds."""
+    from joblib import Parallel, delayed
+
+    out_dir = Path(out_dir)
+    _prepare_out_dir(out_dir)
+    manifest = _resume_plan(config, out_dir, log)
+    for stale in out_dir.glob("*" + TEMP_SUFFIX):
+        stale.unlink()
+    manifest.write(out_dir)
+    done = {e.index for e in manifest.shards}
+    todo = [s for s in range(config.n_shards) if s not in done]
+    if todo:
+        from .render import select_backend
+
+        # decide the GL backend once, here: workers inherit PYOPENGL_PLATFORM
+        config = replace(config, backend=select_backend(config.backend))
+    t0 = time.perf_counter()
+    timings: dict[str, float] = {}
+    made_examples = 0
+    kept_manuals = sum(e.manuals for e in manifest.shards)
+    with _progress_queue(config.manuals, kept_manuals, progress and bool(todo)) as queue:
+        jobs = (delayed(make_shard)(config, s, out_dir, queue) for s in todo)
+        n_jobs = max(1, min(config.workers, len(todo)))
+        runner = Parallel(n_jobs=n_jobs, backend="loky", return_as="generator_unordered")
+        for entry, t in runner(jobs):
+            manifest.shards.append(entry)
+            manifest.write(out_dir)
+            made_examples += entry.examples
+            for k, v in t.items():
+                timings[k] = timings.get(k, 0.0) + v
+    statuses = dict.fromkeys(STATUSES, 0)
+    for e in manifest.shards:
+        for k, v in e.statuses.items():
+            statuses[k] += v
+    return Summary(
+        manuals=sum(e.manuals for e in manifest.shards),
+        steps=sum(e.steps for e in manifest.shards), examples=manifest.examples,
+        statuses=statuses, all_correct=sum(e.all_correct for e in manifest.shards),
+        seconds=time.perf_counter() - t0, kept=sorted(done), made=sorted(todo),
+        timings=timings, out_dir=out_dir, examples_made=made_examples)
+
+
+@contextlib.contextmanager
+def _progress_queue(total: int, initial: int, show: bool):
+    """A queue workers `put(1)` into after each manual, drained into a tqdm bar by a thread."""
+    if not show:
+        yield None
+        return
+    import multiprocessing
+
+    from tqdm import tqdm
+
+    with multiprocessing.Manager() as mgr:
+        queue = mgr.Queue()
+        bar = tqdm(total=total, initial=initial, unit="manual", desc="generate",
+                   file=sys.stderr, dynamic_ncols=True)
+
+        def drain() -> None:
+            while queue.get() is not None:
+                bar.update(1)
+
+        thread = threading.Thread(target=drain, daemon=True)
+        thread.start()
+        try:
+            yield queue
+        finally:
+            queue.put(None)
+            thread.join(timeout=5)
+            bar.close()
+
+
+def default_workers() -> int:
+    """One worker per CPU core available to this process."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:
+        return max(1, os.cpu_count() or 1)
+
+
+def parse_steps(text: str | None) -> dict:
+    """`MIN-MAX` (or `N`) steps per manual as ManualConfig keywords; UserError if malformed."""
+    if text is None:
+        return {}
+    lo, sep, hi = text.partition("-")
+    try:
+        a, b = int(lo), int(hi if sep else lo)
+    except ValueError:
+        raise UserError(f"--steps {text!r}: use MIN-MAX, e.g. 15-40") from None
+    if not 1 <= a <= b:
+        raise UserError(f"--steps {text!r}: need 1 <= MIN <= MAX")
+    return {"min_steps": a, "max_steps": b, "mean_steps": (a + b) / 2}

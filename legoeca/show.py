@@ -1,0 +1,72 @@
+"""One picture of one example, for a person to check: manual image, erroneous render, and each
+predicted part with its label (status coloured)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from .errors import UserError
+from .shards import Example, open_dataset
+
+STATUS_COLORS = {"correct": "#1a9850", "position": "#f46d43", "rotation": "#7b3294",
+                 "both": "#d73027"}
+
+
+def find_example(folder: Path | str, index: int) -> Example:
+    """Example number `index` of the dataset, counting over all shards in order."""
+    reader = open_dataset(folder)
+    total = reader.manifest.examples
+    if not 0 <= index < total:
+        raise UserError(f"--example {index}: the dataset has {total} examples (0-{total - 1})")
+    for i, ex in enumerate(reader.examples()):
+        if i == index:
+            return ex
+    raise UserError(f"--example {index}: not found in {folder}")
+
+
+def _pose(p) -> str:
+    return f"({p.x:g}, {p.y}, {p.z:g}) yaw {p.yaw * 90}°"
+
+
+def show_example(folder: Path | str, index: int, out: Path | str) -> Path:
+    """Draw example `index` of the dataset in `folder` to the PNG `out`."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    ex = find_example(folder, index)
+    manual, render, parts = ex.manual_image(), ex.render(), ex.part_images()
+    n = len(parts)
+    cols = max(n, 2)
+    fig = plt.figure(figsize=(2.6 * cols, 2.6 * cols / 2 + 3.4), dpi=100)
+    grid = fig.add_gridspec(2, 2 * cols, height_ratios=[cols / 2, 1.25])
+    for j, (img, title) in enumerate([(manual, "manual image (clean)"),
+                                      (render, "assembler's result")]):
+        ax = fig.add_subplot(grid[0, j * cols:(j + 1) * cols])
+        ax.imshow(img)
+        ax.set_title(title, fontsize=10)
+        ax.axis("off")
+    for i in range(n):
+        ax = fig.add_subplot(grid[1, 2 * i:2 * i + 2])
+        ax.imshow(parts[i])
+        color = STATUS_COLORS[ex.statuses[i]]
+        for spine in ax.spines.values():
+            spine.set_edgecolor(color)
+            spine.set_linewidth(4)
+        ax.set_xticks([])
+        ax.set_yticks([])
+        ax.set_title(f"{ex.part_ids[i]} ({ex.part_kinds[i]})\n{ex.statuses[i]}", fontsize=9,
+                     color=color, fontweight="bold")
+        ax.set_xlabel(f"pred {_pose(ex.predicted[i])}\ntrue {_pose(ex.correct[i])}",
+                      fontsize=7)
+    verdict = "all correct" if ex.all_correct else "has errors"
+    fig.suptitle(f"example {index}: manual {ex.manual_index} ({ex.split}), step {ex.step + 1}, "
+                 f"copy {ex.copy}\nnoise {ex.noise['model']} σ={ex.noise['sigma']:.1f} "
+                 f"— {n} parts, {verdict}", fontsize=11)
+    fig.tight_layout()
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out)
+    plt.close(fig)
+    return out

@@ -1,0 +1,84 @@
+"""Noise models: float Gaussian (clipped, sigma as asked) and the reference's uint8 wrap bug."""
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from legoeca.cli import main
+from legoeca.errors import UserError
+from legoeca.noise import NoiseConfig, add_noise, apply_noise
+
+
+def gray(value=128, size=256):
+    return np.full((size, size, 3), value, np.uint8)
+
+
+def test_gaussian_std_matches_sigma_and_stays_in_range():
+    rng = np.random.default_rng(0)
+    out = add_noise(gray(), rng, "gaussian", 20.0)
+    assert out.dtype == np.uint8 and out.shape == (256, 256, 3)
+    d = out.astype(float) - 128
+    assert abs(d.std() - 20.0) < 0.3
+    assert abs(d.mean()) < 0.2
+
+
+def test_gaussian_clips_instead_of_wrapping():
+    rng = np.random.default_rng(1)
+    white = add_noise(gray(255), rng, "gaussian", 10.0)
+    black = add_noise(gray(0), rng, "gaussian", 10.0)
+    assert (white < 200).mean() == 0  # positive noise on white saturates, never wraps to 0
+    assert (black > 60).mean() == 0
+    assert (white == 255).mean() > 0.45 and (black == 0).mean() > 0.45
+
+
+def test_scanet_uint8_wraps_negative_samples_to_white():
+    rng = np.random.default_rng(2)
+    out = add_noise(gray(128), rng, "scanet-uint8", 10.0)
+    white = (out >= 250).mean()
+    assert 0.4 < white < 0.6  # every negative sample turns the value (nearly) white
+    gauss = add_noise(gray(128), np.random.default_rng(2), "gaussian", 10.0)
+    assert (gauss >= 250).mean() == 0
+
+
+def test_apply_noise_records_params_and_is_seeded():
+    cfg = NoiseConfig(sigma_min=5, sigma_max=50, mean=1.5)
+    a, pa = apply_noise(gray(), np.random.default_rng(3), cfg)
+    b, pb = apply_noise(gray(), np.random.default_rng(3), cfg)
+    assert np.array_equal(a, b) and pa == pb
+    assert pa["model"] == "gaussian" and 5 <= pa["sigma"] <= 50 and pa["mean"] == 1.5
+
+
+def test_levels_and_copies():
+    cfg = NoiseConfig.parse("gaussian:sigma=10/20/40,copies=2-4")
+    rng = np.random.default_rng(4)
+    assert {cfg.sample_sigma(rng) for _ in range(200)} == {10.0, 20.0, 40.0}
+    assert {cfg.sample_copies(rng) for _ in range(200)} == {2, 3, 4}
+
+
+@pytest.mark.parametrize("text,expect", [
+    ("gaussian", NoiseConfig()),
+    ("gaussian:sigma=10-80", NoiseConfig(sigma_min=10, sigma_max=80)),
+    ("gaussian:sigma=30", NoiseConfig(sigma_min=30, sigma_max=30)),
+    ("scanet-uint8:sigma=5-9,mean=-2,copies=4",
+     NoiseConfig("scanet-uint8", 5, 9, mean=-2, copies_min=4, copies_max=4)),
+])
+def test_parse(text, expect):
+    assert NoiseConfig.parse(text) == expect
+    assert NoiseConfig.from_dict(expect.to_dict()) == expect
+
+
+@pytest.mark.parametrize("text", ["salt", "gaussian:sigma=x", "gaussian:sigma=80-10",
+                                  "gaussian:sigma", "gaussian:bogus=1", "gaussian:copies=0",
+                                  "gaussian:sigma=-5"])
+def test_parse_rejects_bad_text_naming_it(text):
+    with pytest.raises(UserError, match="--noise"):
+        NoiseConfig.parse(text)
+
+
+def test_cli_bad_noise_is_exit_2_and_one_line(tmp_path):
+    result = CliRunner().invoke(main, ["generate", "--manuals", "1", "--out", str(tmp_path),
+                                       "--noise", "gaussian:sigma=abc"])
+    assert result.exit_code == 2
+    lines = [ln for ln in result.output.splitlines() if ln.strip()]
+    assert len(lines) == 1 and lines[0].startswith("Error: --noise 'gaussian:sigma=abc'")
+    assert not list(tmp_path.iterdir())

@@ -208,6 +208,36 @@ def chamfer_distance(a: np.ndarray, b: np.ndarray) -> float:
     return float((np.mean(d_ab**2) + np.mean(d_ba**2)) * CD_SCALE)
 
 
+def chamfer_distance_twins(
+    a: np.ndarray, b: np.ndarray, a_twin: np.ndarray, b_twin: np.ndarray
+) -> float:
+    """:func:`chamfer_distance` of ``a`` and ``b``, faster when many points occur in both.
+
+    ``a_twin[i]`` (bool) promises that ``a[i]`` also occurs, bit for bit, in ``b`` (and
+    ``b_twin`` the same for ``b``): its nearest-neighbour distance is 0 and is not searched.
+    The result equals ``chamfer_distance(a, b)`` exactly when the promises hold; the benchmark
+    uses it for parts that sit at the same pose, with the same samples, in both shapes.
+    """
+    pa, pb = (np.asarray(c, dtype=float) for c in (a, b))
+    for name, arr, twin in (("a", pa, a_twin), ("b", pb, b_twin)):
+        if arr.ndim != 2 or arr.shape[1] != 3 or arr.shape[0] == 0:
+            raise ValueError(f"chamfer_distance: {name} must have shape (N, 3), N > 0")
+        if not np.isfinite(arr).all():
+            raise ValueError(f"chamfer_distance: point cloud {name} has non-finite coordinates")
+        if np.shape(twin) != (arr.shape[0],):
+            raise ValueError(f"chamfer_distance: {name}_twin must have one flag per point")
+    scale = np.asarray(CD_NORMALISER_LDU)
+    pa, pb = pa / scale, pb / scale
+    d_ab = np.zeros(len(pa))
+    d_ba = np.zeros(len(pb))
+    ask_a, ask_b = ~np.asarray(a_twin, bool), ~np.asarray(b_twin, bool)
+    if ask_a.any():
+        d_ab[ask_a] = cKDTree(pb).query(pa[ask_a], k=1)[0]
+    if ask_b.any():
+        d_ba[ask_b] = cKDTree(pa).query(pb[ask_b], k=1)[0]
+    return float((np.mean(d_ab**2) + np.mean(d_ba**2)) * CD_SCALE)
+
+
 def confusion(df: pd.DataFrame) -> pd.DataFrame:
     """Status confusion matrix (paper, figure 8): counts of true status x predicted status.
 
@@ -258,6 +288,22 @@ def score(df: pd.DataFrame, cd: dict | None = None) -> dict:
         }
     rows["corrected"]["cr"] = correction_rate(df)
     rows["corrected"]["mpr"] = misplacement_rate(df)
+    return rows
+
+
+def score_setwise(df: pd.DataFrame, cd: dict | None = None) -> dict:
+    """Table 1 rows of a setwise benchmark run: like :func:`score`, but the assembler row
+    comes from the assembler-alone chain when the table has its ``alone_correct`` column.
+
+    In the setwise protocol the assembler's poses inside the corrected chain (``asm_correct``,
+    what the corrector was shown; CR and MPR compare against them) differ from a chain where
+    nobody corrects (``alone_correct``, the paper's "MEPNet" row). Without that column this
+    is :func:`score`.
+    """
+    rows = score(df, cd)
+    if "alone_correct" in df.columns:
+        alone = df.assign(asm_correct=df["alone_correct"])
+        rows["assembler"] = score(alone, cd)["assembler"]
     return rows
 
 

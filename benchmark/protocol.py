@@ -35,18 +35,23 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+import pandas as pd
 
 from benchmark.correctors.base import (
     Corrector,
     CorrectorEnv,
-    Decision,
     StepTruth,
     StepView,
     ViewPart,
     uses_ground_truth,
 )
 from benchmark.errors import BenchError
-from benchmark.metrics import STATUSES, chamfer_distance
+from benchmark.metrics import (
+    PER_PART_COLUMNS,
+    STATUSES,
+    chamfer_distance_twins,
+    score_setwise,
+)
 from legoeca.assemblers.base import StepInput, StepPart
 from legoeca.assembly import Assembly, Placement, Pose
 from legoeca.labels import match_and_label
@@ -78,8 +83,9 @@ class BenchConfig:
 
     def __post_init__(self) -> None:
         if self.corrector_view not in CORRECTOR_VIEWS:
-            raise BenchError(f"corrector view {self.corrector_view!r} is not one of "
-                             f"{', '.join(CORRECTOR_VIEWS)}")
+            raise BenchError(
+                f"corrector view {self.corrector_view!r} is not one of {', '.join(CORRECTOR_VIEWS)}"
+            )
         if self.image_size < 16:
             raise BenchError(f"image size {self.image_size} is too small (at least 16)")
         if self.points_per_part < 1:
@@ -100,6 +106,7 @@ class ManualResult:
     rows: list[dict]
     cd: dict[str, float]
     seconds: float
+    cpu_seconds: float
     ground_truth_used: bool
 
 
@@ -165,8 +172,9 @@ def with_image_size(manual: Manual, size: int) -> Manual:
 # ------------------------------------------------------------------------- tools
 
 
-def make_tools(config: BenchConfig, renderer_factory: Callable[[int], Any] | None = None,
-               assembler: Any = None) -> Tools:
+def make_tools(
+    config: BenchConfig, renderer_factory: Callable[[int], Any] | None = None, assembler: Any = None
+) -> Tools:
     """Build the renderer, assembler and corrector of a run in this process."""
     from benchmark.registry import build_assembler, build_corrector
 
@@ -204,7 +212,7 @@ def run_manual(manual: Manual, config: BenchConfig, tools: Tools) -> ManualResul
     """Walk one manual's steps through both chains and return its rows and Chamfer distances."""
     from legoeca.scene import step_images
 
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     manual = with_image_size(manual, config.image_size)
     noise = NoiseConfig.parse(config.noise)
     catalog = tools.catalog
@@ -219,45 +227,76 @@ def run_manual(manual: Manual, config: BenchConfig, tools: Tools) -> ManualResul
         parts = tuple(StepPart(p.part_id, p.color) for p in step.parts)
         asm = _assemble(tools.assembler, noisy, corrected, parts, manual)
         same_history = corrected.placements == alone.placements
-        asm_alone = asm if same_history else _assemble(tools.assembler, noisy, alone, parts,
-                                                       manual)
+        asm_alone = asm if same_history else _assemble(tools.assembler, noisy, alone, parts, manual)
         view_image = clean_images[k] if config.corrector_view == "clean" else noisy
         labels = match_and_label(catalog, step.parts, asm)
-        view = _step_view(mid, k, view_image, manual, corrected, parts, asm, tools,
-                          int(_step_seed(config.seed, manual.seed, k, 2).generate_state(1)[0]))
+        view = _step_view(
+            mid,
+            k,
+            view_image,
+            manual,
+            corrected,
+            parts,
+            asm,
+            tools,
+            int(_step_seed(config.seed, manual.seed, k, 2).generate_state(1)[0]),
+        )
         if uses_ground_truth(tools.corrector):
-            truth = StepTruth(tuple(lab.correct for lab in labels),
-                              tuple(lab.status for lab in labels))
+            truth = StepTruth(
+                tuple(lab.correct for lab in labels), tuple(lab.status for lab in labels)
+            )
             decisions = tools.corrector.correct_with_truth(view, truth)
         else:
             decisions = tools.corrector.correct(view)
         statuses, cor = _check_decisions(decisions, len(parts), tools.corrector)
         cor_labels = match_and_label(catalog, step.parts, cor)
-        alone_labels = labels if asm_alone is asm else match_and_label(catalog, step.parts,
-                                                                       asm_alone)
+        alone_labels = (
+            labels if asm_alone is asm else match_and_label(catalog, step.parts, asm_alone)
+        )
         valid = _add_step(corrected, step.parts, cor)
         _add_step(alone, step.parts, asm_alone)
         for i, gt in enumerate(step.parts):
-            rows.append(_row(mid, k, i, gt, labels[i], statuses[i], cor_labels[i],
-                             alone_labels[i], valid[i]))
+            rows.append(
+                _row(
+                    mid, k, i, gt, labels[i], statuses[i], cor_labels[i], alone_labels[i], valid[i]
+                )
+            )
     truth_shape = Assembly.from_placements(manual.placements, catalog, check=False)
     cd = _chamfer(truth_shape, alone, corrected, config)
-    return ManualResult(mid, rows, cd, time.perf_counter() - t0,
-                        uses_ground_truth(tools.corrector))
+    return ManualResult(
+        mid,
+        rows,
+        cd,
+        time.perf_counter() - t0,
+        time.process_time() - c0,
+        uses_ground_truth(tools.corrector),
+    )
 
 
-def _assemble(assembler: Any, image: np.ndarray, shape: Assembly, parts: tuple[StepPart, ...],
-              manual: Manual) -> list[Pose]:
+def _assemble(
+    assembler: Any, image: np.ndarray, shape: Assembly, parts: tuple[StepPart, ...], manual: Manual
+) -> list[Pose]:
     """The assembler's poses for a step, on a private copy of the shape, checked for shape."""
     poses = list(assembler.assemble(StepInput(image, shape.copy(), parts, manual.camera)))
     if len(poses) != len(parts) or not all(isinstance(p, Pose) for p in poses):
-        raise BenchError(f"assembler {getattr(assembler, 'name', assembler)!r} returned "
-                         f"{len(poses)} poses for {len(parts)} parts (need one Pose each)")
+        raise BenchError(
+            f"assembler {getattr(assembler, 'name', assembler)!r} returned "
+            f"{len(poses)} poses for {len(parts)} parts (need one Pose each)"
+        )
     return poses
 
 
-def _step_view(mid: str, k: int, image: np.ndarray, manual: Manual, shape: Assembly,
-               parts: tuple[StepPart, ...], asm: list[Pose], tools: Tools, seed: int) -> StepView:
+def _step_view(
+    mid: str,
+    k: int,
+    image: np.ndarray,
+    manual: Manual,
+    shape: Assembly,
+    parts: tuple[StepPart, ...],
+    asm: list[Pose],
+    tools: Tools,
+    seed: int,
+) -> StepView:
     """What the corrector sees; optional inputs are computed only when it asks for them."""
     from legoeca.scene import scene_items
 
@@ -266,8 +305,9 @@ def _step_view(mid: str, k: int, image: np.ndarray, manual: Manual, shape: Assem
     assembly_image = part_images = voxels = None
     if "assembly_image" in needs:
         items = scene_items(shape.placements + placed, tools.catalog)
-        assembly_image = tools.renderer.render(items, manual.camera, color=True, masks=False,
-                                               depth=False).color
+        assembly_image = tools.renderer.render(
+            items, manual.camera, color=True, masks=False, depth=False
+        ).color
     if "part_images" in needs:
         part_images = tuple(
             tools.renderer.render_part(item, manual.camera).color
@@ -278,10 +318,21 @@ def _step_view(mid: str, k: int, image: np.ndarray, manual: Manual, shape: Assem
         for p in placed:
             after.add(p, check=False)
         voxels = (shape.occupancy(), after.grid)
-    view_parts = tuple(ViewPart(p.part_id, p.color, pose)
-                       for p, pose in zip(parts, asm, strict=True))
-    return StepView(mid, k, image, manual.camera, shape.copy(), view_parts, seed,
-                    assembly_image, part_images, voxels)
+    view_parts = tuple(
+        ViewPart(p.part_id, p.color, pose) for p, pose in zip(parts, asm, strict=True)
+    )
+    return StepView(
+        mid,
+        k,
+        image,
+        manual.camera,
+        shape.copy(),
+        view_parts,
+        seed,
+        assembly_image,
+        part_images,
+        voxels,
+    )
 
 
 def _check_decisions(decisions: Any, n: int, corrector: Any) -> tuple[list[str], list[Pose]]:
@@ -297,8 +348,9 @@ def _check_decisions(decisions: Any, n: int, corrector: Any) -> tuple[list[str],
     poses = [p for _, p in pairs]
     for s, p in zip(statuses, poses, strict=True):
         if s not in STATUSES:
-            raise BenchError(f"corrector {name!r} returned status {s!r}, not one of "
-                             f"{', '.join(STATUSES)}")
+            raise BenchError(
+                f"corrector {name!r} returned status {s!r}, not one of {', '.join(STATUSES)}"
+            )
         if not isinstance(p, Pose):
             raise BenchError(f"corrector {name!r} returned {p!r} instead of a Pose")
     return statuses, poses
@@ -313,53 +365,90 @@ def _add_step(shape: Assembly, truth: list[Placement], poses: list[Pose]) -> lis
     return valid
 
 
-def _row(mid: str, k: int, i: int, gt: Placement, lab, pred_status: str, cor_lab, alone_lab,
-         valid: bool) -> dict:
+def _row(
+    mid: str, k: int, i: int, gt: Placement, lab, pred_status: str, cor_lab, alone_lab, valid: bool
+) -> dict:
     """One per_part.csv row (metrics.PER_PART_COLUMNS first, then the extra columns)."""
     row: dict[str, Any] = {"manual": mid, "step": k, "part": i, "part_id": gt.part_id}
     for who, pose in (("gt", lab.correct), ("asm", lab.predicted), ("cor", cor_lab.predicted)):
-        row.update({f"{who}_x": pose.x, f"{who}_y": pose.y, f"{who}_z": pose.z,
-                    f"{who}_yaw": pose.yaw})
-    row.update({
-        "asm_status": lab.status,
-        "pred_status": pred_status,
-        "asm_correct": int(lab.status == "correct"),
-        "cor_correct": int(cor_lab.status == "correct"),
-        "color": gt.color,
-        "cor_status": cor_lab.status,
-        "cor_valid": int(valid),
-        "alone_x": alone_lab.predicted.x,
-        "alone_y": alone_lab.predicted.y,
-        "alone_z": alone_lab.predicted.z,
-        "alone_yaw": alone_lab.predicted.yaw,
-        "alone_status": alone_lab.status,
-        "alone_correct": int(alone_lab.status == "correct"),
-    })
+        row.update(
+            {f"{who}_x": pose.x, f"{who}_y": pose.y, f"{who}_z": pose.z, f"{who}_yaw": pose.yaw}
+        )
+    row.update(
+        {
+            "asm_status": lab.status,
+            "pred_status": pred_status,
+            "asm_correct": int(lab.status == "correct"),
+            "cor_correct": int(cor_lab.status == "correct"),
+            "color": gt.color,
+            "cor_status": cor_lab.status,
+            "cor_valid": int(valid),
+            "alone_x": alone_lab.predicted.x,
+            "alone_y": alone_lab.predicted.y,
+            "alone_z": alone_lab.predicted.z,
+            "alone_yaw": alone_lab.predicted.yaw,
+            "alone_status": alone_lab.status,
+            "alone_correct": int(alone_lab.status == "correct"),
+        }
+    )
     return row
 
 
-def _chamfer(truth: Assembly, alone: Assembly, corrected: Assembly,
-             config: BenchConfig) -> dict[str, float]:
-    """Chamfer distance (x 1e5) of each chain's final shape to the ground-truth model."""
-    k, seed = config.points_per_part, config.seed
-    gt = truth.surface_points(k, seed)
-    out = {"assembler": _cd(gt, alone.surface_points(k, seed))}
+def _chamfer(
+    truth: Assembly, alone: Assembly, corrected: Assembly, config: BenchConfig
+) -> dict[str, float]:
+    """Chamfer distance (x 1e5) of each chain's final shape to the ground-truth model.
+
+    The ground truth is sampled with ``Assembly.surface_points`` (``points_per_part`` points
+    per part, seeded with the run seed); part i of a predicted shape (same type as ground-truth
+    part i) reuses ground-truth part i's samples moved to its predicted pose, so a part at
+    exactly the true pose contributes identical points, which are not searched (exact)."""
+    k = config.points_per_part
+    gt = truth.surface_points(k, config.seed).reshape(len(truth.placements), k, 3)
+    local = [
+        (pts - p.pose.translation_ldu()) @ p.pose.rotation()
+        for pts, p in zip(gt, truth.placements, strict=True)
+    ]
+    out = {"assembler": _cd(gt, local, truth.placements, alone.placements)}
     if corrected.placements == alone.placements:
         out["corrected"] = out["assembler"]
     else:
-        out["corrected"] = _cd(gt, corrected.surface_points(k, seed))
+        out["corrected"] = _cd(gt, local, truth.placements, corrected.placements)
     return out
 
 
-def _cd(a: np.ndarray, b: np.ndarray) -> float:
-    return chamfer_distance(a, b) if len(a) and len(b) else math.nan
+def _cd(
+    gt: np.ndarray, local: list[np.ndarray], truth: list[Placement], predicted: list[Placement]
+) -> float:
+    """CD of one predicted shape; parts at exactly their true pose share the true samples."""
+    if not predicted or not truth:
+        return math.nan
+    k = gt.shape[1]
+    pred = np.concatenate(
+        [
+            pts @ p.pose.rotation().T + p.pose.translation_ldu()
+            for pts, p in zip(local, predicted, strict=False)
+        ]
+    )
+    same = np.array([a.pose == b.pose for a, b in zip(truth, predicted, strict=False)])
+    twin_gt = np.zeros(len(truth), bool)
+    twin_gt[: len(same)] = same
+    for i in np.flatnonzero(same):  # moved there and back: use the true points bit for bit
+        pred[i * k : (i + 1) * k] = gt[i]
+    return chamfer_distance_twins(
+        gt.reshape(-1, 3), pred, np.repeat(twin_gt, k), np.repeat(same, k)
+    )
 
 
 # ------------------------------------------------------------------------- many manuals
 
 
-def _run_chunk(manuals: list[Manual], config: BenchConfig, assembler: Any = None,
-               renderer_factory: Callable[[int], Any] | None = None) -> list[ManualResult]:
+def _run_chunk(
+    manuals: list[Manual],
+    config: BenchConfig,
+    assembler: Any = None,
+    renderer_factory: Callable[[int], Any] | None = None,
+) -> list[ManualResult]:
     """Run manuals in one process with one set of tools (a joblib task)."""
     tools = make_tools(config, renderer_factory, assembler)
     try:
@@ -372,12 +461,17 @@ def _chunks(items: list, n_chunks: int) -> list[list]:
     """Split a list into at most n_chunks contiguous, nearly equal runs."""
     n_chunks = max(1, min(n_chunks, len(items)))
     size = math.ceil(len(items) / n_chunks)
-    return [items[i:i + size] for i in range(0, len(items), size)]
+    return [items[i : i + size] for i in range(0, len(items), size)]
 
 
-def run_benchmark(manuals: Iterable[Manual], config: BenchConfig, *, progress: bool = True,
-                  assembler: Any = None,
-                  renderer_factory: Callable[[int], Any] | None = None) -> list[ManualResult]:
+def run_benchmark(
+    manuals: Iterable[Manual],
+    config: BenchConfig,
+    *,
+    progress: bool = True,
+    assembler: Any = None,
+    renderer_factory: Callable[[int], Any] | None = None,
+) -> list[ManualResult]:
     """Run every manual (in parallel over ``config.workers`` processes) and return the results
     in the order of ``manuals``; the output does not depend on the worker count.
 
@@ -390,8 +484,17 @@ def run_benchmark(manuals: Iterable[Manual], config: BenchConfig, *, progress: b
     manuals = list(manuals)
     if not manuals:
         raise BenchError("no manuals to run")
-    bar = tqdm(total=len(manuals), unit="manual", desc=f"bench {config.corrector}",
-               disable=not progress, dynamic_ncols=True)
+    if renderer_factory is None:
+        from legoeca.render.backend import select_backend
+
+        select_backend()  # probe once here; workers inherit the choice through the environment
+    bar = tqdm(
+        total=len(manuals),
+        unit="manual",
+        desc=f"bench {config.corrector}",
+        disable=not progress,
+        dynamic_ncols=True,
+    )
     results: list[ManualResult] = []
     try:
         if config.workers == 1:
@@ -419,3 +522,26 @@ def iter_rows(results: Iterable[ManualResult]) -> Iterator[dict]:
     """Every part row of every manual, in run order."""
     for r in results:
         yield from r.rows
+
+
+def results_table(results: Iterable[ManualResult]) -> pd.DataFrame:
+    """The per-part table of a run: metrics.PER_PART_COLUMNS first, then the extra columns."""
+    df = pd.DataFrame(list(iter_rows(results)))
+    extra = [c for c in df.columns if c not in PER_PART_COLUMNS]
+    return df[PER_PART_COLUMNS + extra]
+
+
+def mean_cd(results: Iterable[ManualResult]) -> dict[str, float | None]:
+    """Chamfer distance of each row: the mean over manuals (NaN ones, empty shapes, left out)."""
+    results = list(results)
+    out: dict[str, float | None] = {}
+    for key in ("assembler", "corrected"):
+        vals = [r.cd[key] for r in results if math.isfinite(r.cd[key])]
+        out[key] = float(np.mean(vals)) if vals else None
+    return out
+
+
+def run_metrics(results: list[ManualResult]) -> tuple[pd.DataFrame, dict]:
+    """The per-part table and the Table 1 metrics of a run (assembler row: the alone chain)."""
+    df = results_table(results)
+    return df, score_setwise(df, mean_cd(results))

@@ -19,7 +19,7 @@ def user_errors(fn):
     def wrapper(*args, **kwargs):
         try:
             return fn(*args, **kwargs)
-        except (UserError, FileNotFoundError, PermissionError, IsADirectoryError) as exc:
+        except (UserError, OSError) as exc:
             click.echo(f"Error: {exc}", err=True)
             sys.exit(2)
 
@@ -147,6 +147,13 @@ def render_manual(seed: int, out: Path, size: int, backend: str | None) -> None:
     help="Manual image width and height in pixels.",
 )
 @click.option(
+    "--part-crop",
+    type=click.IntRange(8, 1024),
+    default=128,
+    show_default=True,
+    help="Side in pixels of each part's image.",
+)
+@click.option(
     "--steps",
     "steps_text",
     default=None,
@@ -171,6 +178,7 @@ def generate(
     noise_text: str,
     assembler: str,
     image_size: int,
+    part_crop: int,
     steps_text: str | None,
     backend: str | None,
     progress: bool,
@@ -188,6 +196,7 @@ def generate(
         noise=NoiseConfig.parse(noise_text),
         manual=manual,
         assembler=assembler,
+        part_crop=part_crop,
         workers=workers or default_workers(),
         backend=backend,
     )

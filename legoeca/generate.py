@@ -30,8 +30,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .assembly import STATUSES, Assembly, Placement, Pose
 from .assemblers.base import StepInput, StepPart
+from .assembly import STATUSES, Assembly, Placement, Pose
 from .errors import UserError
 from .labels import dedupe, match_and_label
 from .manual import ManualConfig, generate_manual
@@ -86,8 +86,9 @@ class GenerateConfig:
             raise UserError(f"part crop must be at least 8 pixels, got {self.part_crop}")
         s = tuple(float(v) for v in self.splits)
         if len(s) != 3 or min(s) < 0 or not math.isclose(sum(s), 1.0, abs_tol=1e-9):
-            raise UserError(f"split fractions {list(self.splits)} must be 3 non-negative "
-                            "numbers summing to 1")
+            raise UserError(
+                f"split fractions {list(self.splits)} must be 3 non-negative numbers summing to 1"
+            )
         object.__setattr__(self, "splits", s)
 
     @property
@@ -203,8 +204,9 @@ def open_worker(config: GenerateConfig) -> Iterator[Worker]:
 
 
 # ---------------------------------------------------------------------- one manual
-def generate_manual_records(config: GenerateConfig, index: int,
-                            worker: Worker | None = None) -> ManualRecord:
+def generate_manual_records(
+    config: GenerateConfig, index: int, worker: Worker | None = None
+) -> ManualRecord:
     """All records of manual `index`: a pure function of (config, index). `worker` only saves
     building a renderer and assembler per call."""
     if worker is None:
@@ -212,7 +214,7 @@ def generate_manual_records(config: GenerateConfig, index: int,
             return generate_manual_records(config, index, w)
     from .scene import scene_items, step_images
 
-    cat, renderer, camera = worker.catalog, worker.renderer, None
+    cat, renderer = worker.catalog, worker.renderer
     seed = manual_seed(config.seed, index)
     with worker.timed("manual"):
         manual = generate_manual(seed, config.manual, cat)
@@ -225,13 +227,13 @@ def generate_manual_records(config: GenerateConfig, index: int,
         truth = step.parts
         listed = tuple(StepPart(p.part_id, p.color) for p in truth)
         n_copies = config.noise.sample_copies(
-            np.random.default_rng(np.random.SeedSequence([seed, k, _COPIES_TAG])))
+            np.random.default_rng(np.random.SeedSequence([seed, k, _COPIES_TAG]))
+        )
         answers, noises = [], []
         for c in range(n_copies):
             noisy, params = apply_noise(images[k], noise_rng(seed, k, c), config.noise)
             with worker.timed("assemble"):
-                poses = worker.assembler.assemble(
-                    StepInput(noisy, shape.copy(), listed, camera))
+                poses = worker.assembler.assemble(StepInput(noisy, shape.copy(), listed, camera))
             _check_answer(poses, len(truth))
             answers.append(list(poses))
             noises.append(params)
@@ -242,24 +244,47 @@ def generate_manual_records(config: GenerateConfig, index: int,
             before = pack_occupancy(shape.grid)
         examples = []
         for c, labels in zip(keep, labelled, strict=True):
-            predicted = [Placement(p.part_id, pose, p.color)
-                         for p, pose in zip(truth, answers[c], strict=True)]
+            predicted = [
+                Placement(p.part_id, pose, p.color)
+                for p, pose in zip(truth, answers[c], strict=True)
+            ]
             with worker.timed("render"):
-                render = renderer.render(scene_items(shape.placements + predicted, cat), camera,
-                                         masks=False, depth=False).color
-                crops = [renderer.render_part(item, camera, crop=config.part_crop).color
-                         for item in scene_items(predicted, cat)]
+                render = renderer.render(
+                    scene_items(shape.placements + predicted, cat), camera, masks=False, depth=False
+                ).color
+                crops = [
+                    renderer.render_part(item, camera, crop=config.part_crop).color
+                    for item in scene_items(predicted, cat)
+                ]
             with worker.timed("label"):
                 after = shape.copy()
                 for p in predicted:
                     after.add(p, check=False)
                 occ_after = pack_occupancy(after.grid)
-            parts = [PartRecord(p.part_id, cat[p.part_id].spec.kind, p.color, lab.predicted,
-                                lab.correct, lab.status, lab.truth_index, crop)
-                     for p, lab, crop in zip(truth, labels, crops, strict=True)]
+            parts = [
+                PartRecord(
+                    p.part_id,
+                    cat[p.part_id].spec.kind,
+                    p.color,
+                    lab.predicted,
+                    lab.correct,
+                    lab.status,
+                    lab.truth_index,
+                    crop,
+                )
+                for p, lab, crop in zip(truth, labels, crops, strict=True)
+            ]
             examples.append(ExampleRecord(c, noises[c], parts, render, occ_after))
-        steps.append(StepRecord(k, images[k], list(truth),
-                                [cat[p.part_id].spec.kind for p in truth], before, examples))
+        steps.append(
+            StepRecord(
+                k,
+                images[k],
+                list(truth),
+                [cat[p.part_id].spec.kind for p in truth],
+                before,
+                examples,
+            )
+        )
         for p in truth:
             shape.add(p, check=False)
     return ManualRecord(index, seed, split_of(seed, config.splits), manual.to_json(), steps)
@@ -272,14 +297,19 @@ def _check_answer(poses, n: int) -> None:
 
 
 # ---------------------------------------------------------------------- one shard
-def make_shard(config: GenerateConfig, shard: int, out_dir: Path,
-               progress=None) -> tuple[ShardEntry, dict[str, float]]:
+def make_shard(
+    config: GenerateConfig, shard: int, out_dir: Path, progress=None
+) -> tuple[ShardEntry, dict[str, float]]:
     """Write shard `shard` (its manuals in index order) and return its manifest entry and the
     time spent per stage. `progress`, if given, gets `put(1)` after each manual."""
     out_dir = Path(out_dir)
     path = out_dir / SHARD_PATTERN.format(shard)
-    attrs = {"shard": shard, "legoeca_version": legoeca_version(), "seed": config.seed,
-             "config": json.dumps(config.content_dict(), sort_keys=True)}
+    attrs = {
+        "shard": shard,
+        "legoeca_version": legoeca_version(),
+        "seed": config.seed,
+        "config": json.dumps(config.content_dict(), sort_keys=True),
+    }
     statuses = dict.fromkeys(STATUSES, 0)
     all_ok = 0
     indices = config.shard_manuals(shard)
@@ -301,8 +331,17 @@ def make_shard(config: GenerateConfig, shard: int, out_dir: Path,
                 progress.put(1)
         with worker.timed("write"):
             info = writer.close()
-    entry = ShardEntry(shard, info.file, indices.start, info.manuals, info.steps, info.examples,
-                       info.sha256, statuses, all_ok)
+    entry = ShardEntry(
+        shard,
+        info.file,
+        indices.start,
+        info.manuals,
+        info.steps,
+        info.examples,
+        info.sha256,
+        statuses,
+        all_ok,
+    )
     return entry, dict(worker.timings)
 
 
@@ -321,12 +360,13 @@ class Summary:
     made: list[int]
     timings: dict[str, float]
     out_dir: Path
+    examples_made: int = 0  # examples in the shards this run made (not the kept ones)
 
     def format(self) -> str:
         parts = sum(self.statuses.values()) or 1
         shares = ", ".join(f"{s} {100 * self.statuses.get(s, 0) / parts:.1f}%" for s in STATUSES)
         per_manual = self.examples / max(self.manuals, 1)
-        rate = len(self.made) and self.examples_made / max(self.seconds, 1e-9)
+        rate = self.examples_made / max(self.seconds, 1e-9)
         lines = [
             f"{self.out_dir}: {self.manuals} manuals, {self.steps} steps, {self.examples} "
             f"examples ({self.examples / max(self.steps, 1):.2f} per step, "
@@ -340,8 +380,6 @@ class Summary:
         ]
         return "\n".join(lines)
 
-    examples_made: int = 0
-
 
 def _prepare_out_dir(out_dir: Path) -> None:
     """Create the folder and prove it is writable; UserError otherwise."""
@@ -354,8 +392,7 @@ def _prepare_out_dir(out_dir: Path) -> None:
         raise UserError(f"cannot write to {out_dir}: {exc.strerror or exc}") from None
 
 
-def _resume_plan(config: GenerateConfig, out_dir: Path,
-                 log: Callable[[str], None]) -> Manifest:
+def _resume_plan(config: GenerateConfig, out_dir: Path, log: Callable[[str], None]) -> Manifest:
     """The manifest to continue from: finished shards whose bytes still match are kept."""
     fresh = Manifest(config.to_dict(), config.seed, config.n_shards)
     if not (out_dir / MANIFEST).exists():
@@ -363,10 +400,15 @@ def _resume_plan(config: GenerateConfig, out_dir: Path,
     old = read_manifest(out_dir)
     old_content = {k: v for k, v in old.config.items() if k not in GenerateConfig.RUN_ONLY}
     if old_content != config.content_dict() or old.seed != config.seed:
-        diff = sorted(k for k in set(old_content) | set(config.content_dict())
-                      if old_content.get(k) != config.content_dict().get(k))
-        raise UserError(f"{out_dir} holds a dataset made with another config "
-                        f"({', '.join(diff) or 'seed'} differ); use a new --out or empty it")
+        diff = sorted(
+            k
+            for k in set(old_content) | set(config.content_dict())
+            if old_content.get(k) != config.content_dict().get(k)
+        )
+        raise UserError(
+            f"{out_dir} holds a dataset made with another config "
+            f"({', '.join(diff) or 'seed'} differ); use a new --out or empty it"
+        )
     kept, redo = [], []
     for e in sorted(old.shards, key=lambda s: s.index):
         path = out_dir / e.file
@@ -376,9 +418,12 @@ def _resume_plan(config: GenerateConfig, out_dir: Path,
             redo.append(e.index)
     fresh.shards = kept
     todo = config.n_shards - len(kept)
-    log(f"resuming {out_dir}: keeping {len(kept)} complete shards, "
-        f"making {todo} ({len(redo)} of them damaged or missing: {redo})" if redo else
-        f"resuming {out_dir}: keeping {len(kept)} complete shards, making {todo}")
+    log(
+        f"resuming {out_dir}: keeping {len(kept)} complete shards, "
+        f"making {todo} ({len(redo)} of them damaged or missing: {redo})"
+        if redo
+        else f"resuming {out_dir}: keeping {len(kept)} complete shards, making {todo}"
+    )
     return fresh
 
 
@@ -386,8 +431,12 @@ def _stderr(msg: str) -> None:
     print(msg, file=sys.stderr)
 
 
-def run_generate(config: GenerateConfig, out_dir: Path | str, progress: bool = True,
-                 log: Callable[[str], None] = _stderr) -> Summary:
+def run_generate(
+    config: GenerateConfig,
+    out_dir: Path | str,
+    progress: bool = True,
+    log: Callable[[str], None] = _stderr,
+) -> Summary:
     """Generate (or finish) the dataset in `out_dir`; return the summary of what it holds."""
     from joblib import Parallel, delayed
 
@@ -424,10 +473,17 @@ def run_generate(config: GenerateConfig, out_dir: Path | str, progress: bool = T
             statuses[k] += v
     return Summary(
         manuals=sum(e.manuals for e in manifest.shards),
-        steps=sum(e.steps for e in manifest.shards), examples=manifest.examples,
-        statuses=statuses, all_correct=sum(e.all_correct for e in manifest.shards),
-        seconds=time.perf_counter() - t0, kept=sorted(done), made=sorted(todo),
-        timings=timings, out_dir=out_dir, examples_made=made_examples)
+        steps=sum(e.steps for e in manifest.shards),
+        examples=manifest.examples,
+        statuses=statuses,
+        all_correct=sum(e.all_correct for e in manifest.shards),
+        seconds=time.perf_counter() - t0,
+        kept=sorted(done),
+        made=sorted(todo),
+        timings=timings,
+        out_dir=out_dir,
+        examples_made=made_examples,
+    )
 
 
 @contextlib.contextmanager
@@ -442,8 +498,14 @@ def _progress_queue(total: int, initial: int, show: bool):
 
     with multiprocessing.Manager() as mgr:
         queue = mgr.Queue()
-        bar = tqdm(total=total, initial=initial, unit="manual", desc="generate",
-                   file=sys.stderr, dynamic_ncols=True)
+        bar = tqdm(
+            total=total,
+            initial=initial,
+            unit="manual",
+            desc="generate",
+            file=sys.stderr,
+            dynamic_ncols=True,
+        )
 
         def drain() -> None:
             while queue.get() is not None:

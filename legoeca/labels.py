@@ -45,14 +45,16 @@ def match_cost(catalog: Catalog, part_id: str, predicted: Pose, truth: Pose) -> 
     part = catalog[part_id]
     if same_pose(part, predicted, truth):
         return 0.0
-    d = np.array([predicted.x - truth.x, PLATE_IN_STUDS * (predicted.y - truth.y),
-                  predicted.z - truth.z])
+    d = np.array(
+        [predicted.x - truth.x, PLATE_IN_STUDS * (predicted.y - truth.y), predicted.z - truth.z]
+    )
     rot = 0.0 if part.yaws_equivalent(predicted.yaw, truth.yaw) else ROTATION_COST
     return float(np.linalg.norm(d)) + rot
 
 
-def match_and_label(catalog: Catalog, truth: Sequence[Placement],
-                    predicted: Sequence[Pose]) -> list[Label]:
+def match_and_label(
+    catalog: Catalog, truth: Sequence[Placement], predicted: Sequence[Pose]
+) -> list[Label]:
     """Labels in the order of `predicted`; `predicted[i]` is a pose for part type
     `truth[i].part_id` (the assembler answers in the step's parts-list order)."""
     if len(predicted) != len(truth):
@@ -62,8 +64,9 @@ def match_and_label(catalog: Catalog, truth: Sequence[Placement],
         groups.setdefault(catalog[p.part_id].id, []).append(i)
     matched = [0] * len(truth)
     for part_id, idx in groups.items():
-        cost = np.array([[match_cost(catalog, part_id, predicted[i], truth[j].pose)
-                          for j in idx] for i in idx])
+        cost = np.array(
+            [[match_cost(catalog, part_id, predicted[i], truth[j].pose) for j in idx] for i in idx]
+        )
         rows, cols = linear_sum_assignment(cost)
         for r, c in zip(rows, cols, strict=True):
             matched[idx[r]] = idx[c]
@@ -71,8 +74,7 @@ def match_and_label(catalog: Catalog, truth: Sequence[Placement],
     for i, pose in enumerate(predicted):
         t = truth[matched[i]]
         part = catalog[t.part_id]
-        labels.append(Label(t.part_id, pose, t.pose, pose_status(part, pose, t.pose),
-                            matched[i]))
+        labels.append(Label(t.part_id, pose, t.pose, pose_status(part, pose, t.pose), matched[i]))
     return labels
 
 
@@ -81,8 +83,7 @@ def all_correct(labels: Sequence[Label]) -> bool:
     return all(lab.status == "correct" for lab in labels)
 
 
-def prediction_key(catalog: Catalog, part_ids: Sequence[str],
-                   poses: Sequence[Pose]) -> tuple:
+def prediction_key(catalog: Catalog, part_ids: Sequence[str], poses: Sequence[Pose]) -> tuple:
     """A prediction set as a multiset of (part id, lattice position, yaw class)."""
     items = []
     for pid, pose in zip(part_ids, poses, strict=True):
@@ -91,8 +92,9 @@ def prediction_key(catalog: Catalog, part_ids: Sequence[str],
     return tuple(sorted(items))
 
 
-def dedupe(catalog: Catalog, part_ids: Sequence[str],
-           prediction_sets: Sequence[Sequence[Pose]]) -> list[int]:
+def dedupe(
+    catalog: Catalog, part_ids: Sequence[str], prediction_sets: Sequence[Sequence[Pose]]
+) -> list[int]:
     """Indices of the prediction sets to keep for one step: the first of each identical group
     (identical as multisets of (part id, pose up to symmetry)), in their original order."""
     seen: set[tuple] = set()

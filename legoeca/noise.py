@@ -50,15 +50,17 @@ class NoiseConfig:
         if self.model not in MODELS:
             raise UserError(f"noise model {self.model!r} is not one of {', '.join(MODELS)}")
         if not 0 <= self.sigma_min <= self.sigma_max:
-            raise UserError(f"noise sigma range {self.sigma_min}-{self.sigma_max} must satisfy "
-                            "0 <= min <= max")
+            raise UserError(
+                f"noise sigma range {self.sigma_min}-{self.sigma_max} must satisfy 0 <= min <= max"
+            )
         if self.levels is not None:
             object.__setattr__(self, "levels", tuple(float(v) for v in self.levels))
             if not self.levels or min(self.levels) < 0:
                 raise UserError(f"noise sigma levels {list(self.levels)} must be non-negative")
         if not 1 <= self.copies_min <= self.copies_max:
-            raise UserError(f"noise copies {self.copies_min}-{self.copies_max} must satisfy "
-                            "1 <= min <= max")
+            raise UserError(
+                f"noise copies {self.copies_min}-{self.copies_max} must satisfy 1 <= min <= max"
+            )
 
     @classmethod
     def parse(cls, text: str) -> NoiseConfig:
@@ -69,8 +71,7 @@ class NoiseConfig:
         """
         model, _, rest = text.strip().partition(":")
         if model not in MODELS:
-            raise UserError(f"--noise {text!r}: model {model!r} is not one of "
-                            f"{', '.join(MODELS)}")
+            raise UserError(f"--noise {text!r}: model {model!r} is not one of {', '.join(MODELS)}")
         kw: dict = {"model": model}
         for item in filter(None, (s.strip() for s in rest.split(","))):
             key, eq, value = item.partition("=")
@@ -88,8 +89,9 @@ class NoiseConfig:
                 elif key == "copies":
                     kw["copies_min"], kw["copies_max"] = _range(value, int)
                 else:
-                    raise UserError(f"--noise {text!r}: unknown key {key!r} "
-                                    "(use sigma, mean, copies)")
+                    raise UserError(
+                        f"--noise {text!r}: unknown key {key!r} (use sigma, mean, copies)"
+                    )
             except ValueError:
                 raise UserError(f"--noise {text!r}: bad value in {item!r}") from None
         try:
@@ -129,8 +131,9 @@ def _range(value: str, kind):
     return v, v
 
 
-def add_noise(image: np.ndarray, rng: np.random.Generator, model: str, sigma: float,
-              mean: float = 0.0) -> np.ndarray:
+def add_noise(
+    image: np.ndarray, rng: np.random.Generator, model: str, sigma: float, mean: float = 0.0
+) -> np.ndarray:
     """The uint8 image with noise of the given model, sigma and mean added (same shape)."""
     if image.dtype != np.uint8:
         raise ValueError(f"add_noise expects a uint8 image, got {image.dtype}")
@@ -145,8 +148,9 @@ def add_noise(image: np.ndarray, rng: np.random.Generator, model: str, sigma: fl
     raise ValueError(f"unknown noise model {model!r}")
 
 
-def apply_noise(image: np.ndarray, rng: np.random.Generator,
-                config: NoiseConfig) -> tuple[np.ndarray, dict]:
+def apply_noise(
+    image: np.ndarray, rng: np.random.Generator, config: NoiseConfig
+) -> tuple[np.ndarray, dict]:
     """Draw a sigma from the config, add that noise; return the noisy image and its params."""
     sigma = config.sample_sigma(rng)
     noisy = add_noise(image, rng, config.model, sigma, config.mean)

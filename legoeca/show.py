@@ -8,8 +8,12 @@ from pathlib import Path
 from .errors import UserError
 from .shards import Example, open_dataset
 
-STATUS_COLORS = {"correct": "#1a9850", "position": "#f46d43", "rotation": "#7b3294",
-                 "both": "#d73027"}
+STATUS_COLORS = {
+    "correct": "#1a9850",
+    "position": "#f46d43",
+    "rotation": "#7b3294",
+    "both": "#d73027",
+}
 
 
 def find_example(folder: Path | str, index: int) -> Example:
@@ -41,14 +45,15 @@ def show_example(folder: Path | str, index: int, out: Path | str) -> Path:
     cols = max(n, 2)
     fig = plt.figure(figsize=(2.6 * cols, 2.6 * cols / 2 + 3.4), dpi=100)
     grid = fig.add_gridspec(2, 2 * cols, height_ratios=[cols / 2, 1.25])
-    for j, (img, title) in enumerate([(manual, "manual image (clean)"),
-                                      (render, "assembler's result")]):
-        ax = fig.add_subplot(grid[0, j * cols:(j + 1) * cols])
+    for j, (img, title) in enumerate(
+        [(manual, "manual image (clean)"), (render, "assembler's result")]
+    ):
+        ax = fig.add_subplot(grid[0, j * cols : (j + 1) * cols])
         ax.imshow(img)
         ax.set_title(title, fontsize=10)
         ax.axis("off")
     for i in range(n):
-        ax = fig.add_subplot(grid[1, 2 * i:2 * i + 2])
+        ax = fig.add_subplot(grid[1, 2 * i : 2 * i + 2])
         ax.imshow(parts[i])
         color = STATUS_COLORS[ex.statuses[i]]
         for spine in ax.spines.values():
@@ -56,14 +61,20 @@ def show_example(folder: Path | str, index: int, out: Path | str) -> Path:
             spine.set_linewidth(4)
         ax.set_xticks([])
         ax.set_yticks([])
-        ax.set_title(f"{ex.part_ids[i]} ({ex.part_kinds[i]})\n{ex.statuses[i]}", fontsize=9,
-                     color=color, fontweight="bold")
-        ax.set_xlabel(f"pred {_pose(ex.predicted[i])}\ntrue {_pose(ex.correct[i])}",
-                      fontsize=7)
+        ax.set_title(
+            f"{ex.part_ids[i]} ({ex.part_kinds[i]})\n{ex.statuses[i]}",
+            fontsize=9,
+            color=color,
+            fontweight="bold",
+        )
+        ax.set_xlabel(f"pred {_pose(ex.predicted[i])}\ntrue {_pose(ex.correct[i])}", fontsize=7)
     verdict = "all correct" if ex.all_correct else "has errors"
-    fig.suptitle(f"example {index}: manual {ex.manual_index} ({ex.split}), step {ex.step + 1}, "
-                 f"copy {ex.copy}\nnoise {ex.noise['model']} σ={ex.noise['sigma']:.1f} "
-                 f"— {n} parts, {verdict}", fontsize=11)
+    fig.suptitle(
+        f"example {index}: manual {ex.manual_index} ({ex.split}), step {ex.step + 1}, "
+        f"copy {ex.copy}\nnoise {ex.noise['model']} σ={ex.noise['sigma']:.1f} "
+        f"— {n} parts, {verdict}",
+        fontsize=11,
+    )
     fig.tight_layout()
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)

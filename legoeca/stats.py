@@ -235,7 +235,11 @@ def plot_fig3c(stats: DatasetStats, path: Path) -> None:
     """Bars: the number of manuals with each number of steps."""
     fig, ax = _figure(7.0, 4.2)
     table = fig3c_table(stats)
+    from matplotlib.ticker import MaxNLocator
+
     ax.bar(table["steps"], table["manuals"], color="#5A6C8C")
+    ax.xaxis.set_major_locator(MaxNLocator(integer=True))
+    ax.yaxis.set_major_locator(MaxNLocator(integer=True))
     ax.set_xlabel("Steps per manual")
     ax.set_ylabel("Manuals")
     ax.set_title(f"Fig. 3(c): manuals by number of steps ({stats.manuals:,} manuals)")

@@ -40,7 +40,9 @@ def _brick(length: int, width: int, height: float) -> trimesh.Trimesh:
     for i in range(length):
         for j in range(width):
             s = _stud()
-            s.apply_translation((20.0 * (i - (length - 1) / 2), height, 20.0 * (j - (width - 1) / 2)))
+            s.apply_translation(
+                (20.0 * (i - (length - 1) / 2), height, 20.0 * (j - (width - 1) / 2))
+            )
             studs.append(s)
     return trimesh.util.concatenate([body, *studs])
 
@@ -62,16 +64,18 @@ def scene_items() -> tuple[list, object]:
     return items, Camera.fit(pts.min(axis=0), pts.max(axis=0), width=WIDTH, height=HEIGHT)
 
 
-def _time(fn, frames: int, warmup: int = 2) -> float:
-    """Median ms per call of `fn` after `warmup` calls."""
-    for _ in range(warmup):
-        fn()
-    times = []
+def _time(fns: dict, frames: int, warmup: int = 2) -> dict[str, float]:
+    """Median ms per call of each function, calls interleaved so machine load hits all alike."""
+    for fn in fns.values():
+        for _ in range(warmup):
+            fn()
+    times: dict[str, list[float]] = {name: [] for name in fns}
     for _ in range(frames):
-        t = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t)
-    return 1000.0 * float(np.median(times))
+        for name, fn in fns.items():
+            t = time.perf_counter()
+            fn()
+            times[name].append(time.perf_counter() - t)
+    return {name: 1000.0 * float(np.median(ts)) for name, ts in times.items()}
 
 
 def _lit_scene(pyrender, items, camera):
@@ -83,7 +87,10 @@ def _lit_scene(pyrender, items, camera):
             cache[id(it.mesh)] = pyrender.Mesh.from_trimesh(it.mesh, smooth=False)
         scene.add(cache[id(it.mesh)], pose=it.transform)
     cam = pyrender.OrthographicCamera(
-        xmag=camera.xmag, ymag=camera.ymag, znear=camera.distance - 1500, zfar=camera.distance + 1500
+        xmag=camera.xmag,
+        ymag=camera.ymag,
+        znear=camera.distance - 1500,
+        zfar=camera.distance + 1500,
     )
     scene.add(cam, pose=camera.pose())
     scene.add(pyrender.DirectionalLight(intensity=3.0), pose=camera.pose())
@@ -101,7 +108,7 @@ def worker(mode: str, backend: str, frames: int) -> dict[str, float]:
 
         r = pyrender.OffscreenRenderer(WIDTH, HEIGHT)
         scene = _lit_scene(pyrender, items, camera)
-        out["unfixed"] = _time(lambda: r.render(scene), frames)
+        out.update(_time({"unfixed": lambda: r.render(scene)}, frames))
         out["programs"] = len(r._renderer._program_cache._program_cache)
         return out
 
@@ -109,13 +116,19 @@ def worker(mode: str, backend: str, frames: int) -> dict[str, float]:
 
     with Renderer(WIDTH, HEIGHT, backend=backend) as ours:
         pyrender = ours._pr
-        out["ours"] = _time(lambda: ours.render(items, camera, depth=False), frames)
+        ours.render(items, camera)
         seg_map, _, _ = ours._stage(items, camera)  # the exact scene and pass ours renders
         flags = pyrender.RenderFlags.SEG
-        out["bare-seg"] = _time(lambda: ours._offscreen.render(ours._scene, flags, seg_map), frames)
+        lit = pyrender.OffscreenRenderer(WIDTH, HEIGHT)  # its own context: ours stays untouched
         scene = _lit_scene(pyrender, items, camera)
-        out["bare-lit"] = _time(lambda: ours._offscreen.render(scene), frames)
-        out["programs"] = len(ours._offscreen._renderer._program_cache._program_cache)
+        fns = {
+            "ours": lambda: ours.render(items, camera, depth=False),
+            "bare-seg": lambda: ours._offscreen.render(ours._scene, flags, seg_map),
+            "bare-lit": lambda: lit.render(scene),
+        }
+        out.update(_time(fns, frames))
+        out["programs"] = len(lit._renderer._program_cache._program_cache)
+        lit.delete()
     return out
 
 

@@ -55,29 +55,45 @@ def test_levels_and_copies():
     assert {cfg.sample_copies(rng) for _ in range(200)} == {2, 3, 4}
 
 
-@pytest.mark.parametrize("text,expect", [
-    ("gaussian", NoiseConfig()),
-    ("gaussian:sigma=10-80", NoiseConfig(sigma_min=10, sigma_max=80)),
-    ("gaussian:sigma=30", NoiseConfig(sigma_min=30, sigma_max=30)),
-    ("scanet-uint8:sigma=5-9,mean=-2,copies=4",
-     NoiseConfig("scanet-uint8", 5, 9, mean=-2, copies_min=4, copies_max=4)),
-])
+@pytest.mark.parametrize(
+    "text,expect",
+    [
+        ("gaussian", NoiseConfig()),
+        ("gaussian:sigma=10-80", NoiseConfig(sigma_min=10, sigma_max=80)),
+        ("gaussian:sigma=30", NoiseConfig(sigma_min=30, sigma_max=30)),
+        (
+            "scanet-uint8:sigma=5-9,mean=-2,copies=4",
+            NoiseConfig("scanet-uint8", 5, 9, mean=-2, copies_min=4, copies_max=4),
+        ),
+    ],
+)
 def test_parse(text, expect):
     assert NoiseConfig.parse(text) == expect
     assert NoiseConfig.from_dict(expect.to_dict()) == expect
 
 
-@pytest.mark.parametrize("text", ["salt", "gaussian:sigma=x", "gaussian:sigma=80-10",
-                                  "gaussian:sigma", "gaussian:bogus=1", "gaussian:copies=0",
-                                  "gaussian:sigma=-5"])
+@pytest.mark.parametrize(
+    "text",
+    [
+        "salt",
+        "gaussian:sigma=x",
+        "gaussian:sigma=80-10",
+        "gaussian:sigma",
+        "gaussian:bogus=1",
+        "gaussian:copies=0",
+        "gaussian:sigma=-5",
+    ],
+)
 def test_parse_rejects_bad_text_naming_it(text):
     with pytest.raises(UserError, match="--noise"):
         NoiseConfig.parse(text)
 
 
 def test_cli_bad_noise_is_exit_2_and_one_line(tmp_path):
-    result = CliRunner().invoke(main, ["generate", "--manuals", "1", "--out", str(tmp_path),
-                                       "--noise", "gaussian:sigma=abc"])
+    result = CliRunner().invoke(
+        main,
+        ["generate", "--manuals", "1", "--out", str(tmp_path), "--noise", "gaussian:sigma=abc"],
+    )
     assert result.exit_code == 2
     lines = [ln for ln in result.output.splitlines() if ln.strip()]
     assert len(lines) == 1 and lines[0].startswith("Error: --noise 'gaussian:sigma=abc'")

@@ -19,8 +19,9 @@ class OracleCorrector:
         del env
 
     def correct(self, view: StepView) -> list[Decision]:
-        raise BenchError("the oracle corrector needs ground truth; the harness must call "
-                         "correct_with_truth")
+        raise BenchError(
+            "the oracle corrector needs ground truth; the harness must call correct_with_truth"
+        )
 
     def correct_with_truth(self, view: StepView, truth: StepTruth) -> list[Decision]:
         return list(zip(truth.statuses, truth.poses, strict=True))

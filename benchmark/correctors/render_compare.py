@@ -34,6 +34,7 @@ from .base import CorrectorEnv, Decision, StepView
 from .sprites import Placed, SpriteCache
 
 BIG = np.float32(3 * 255.0**2)  # cost of a pixel that falls outside the image
+HARD_REASONS = ("overlaps the shape", "outside the 130³ grid", "below the ground")
 
 
 @dataclass(frozen=True)
@@ -41,9 +42,11 @@ class RenderCompareConfig:
     """Knobs of render-compare: search sizes and the decision margin."""
 
     sample_points: int = 160  # pixels of a sprite used by the cheap first pass
-    finalists: int = 24  # candidates scored exactly per part
+    finalists: int = 40  # candidates scored exactly per part
     margin: float = 0.15  # required gain, as a fraction of (part pixels x MARGIN_UNIT)
     margin_unit: float = 3 * 40.0**2  # squared RGB error of a clearly wrong pixel
+    loose_factor: float = 2.0  # extra margin (x margin) for a pose that does not lock on
+    loose_radius: int = 6  # half studs searched around the current pose at free-stud heights
     depth_tol: float = 2.0  # LDU a part may lie behind the rest and still show
     ground_radius: int = 8  # half studs searched around the assembler's pose on the ground
     passes: int = 2
@@ -69,8 +72,9 @@ class RenderCompareCorrector:
         poses = [p.pose for p in view.parts]
         keys = [(p.part_id, p.color, y) for p in view.parts for y in range(4)]
         self.sprites.prefetch(cam, keys)
-        before = self.env.renderer.render(scene_items(view.shape.placements, catalog), cam,
-                                          color=True, masks=False, depth=True)
+        before = self.env.renderer.render(
+            scene_items(view.shape.placements, catalog), cam, color=True, masks=False, depth=True
+        )
         base_color = before.color.astype(np.float32)
         base_depth = before.depth.astype(np.float32)
         for _ in range(self.config.passes):
@@ -84,8 +88,9 @@ class RenderCompareCorrector:
                 rest_err = np.sum((rest_c - manual) ** 2, axis=-1)
                 shape = view.shape.copy()
                 for j in others:
-                    shape.add(Placement(view.parts[j].part_id, poses[j], view.parts[j].color),
-                              check=False)
+                    shape.add(
+                        Placement(view.parts[j].part_id, poses[j], view.parts[j].color), check=False
+                    )
                 best = self._best(view, i, poses[i], shape, manual, rest_err, rest_d)
                 if best is not None and not _same(catalog, part.part_id, best, poses[i]):
                     poses[i] = best
@@ -102,9 +107,21 @@ class RenderCompareCorrector:
     def _key(self, view: StepView, i: int, pose: Pose) -> tuple[str, int, int]:
         return (view.parts[i].part_id, view.parts[i].color, pose.yaw)
 
-    def _best(self, view: StepView, i: int, current: Pose, shape: Assembly, manual: np.ndarray,
-              rest_err: np.ndarray, rest_depth: np.ndarray) -> Pose | None:
-        """The valid alternative that beats the current pose by the margin, else None."""
+    def _best(
+        self,
+        view: StepView,
+        i: int,
+        current: Pose,
+        shape: Assembly,
+        manual: np.ndarray,
+        rest_err: np.ndarray,
+        rest_depth: np.ndarray,
+    ) -> Pose | None:
+        """The alternative that beats the current pose by the margin, else None.
+
+        A valid placement is preferred; a *loose* one (it overlaps nothing but does not lock
+        onto the predicted shape, typically because the part it sits on was misplaced in an
+        earlier step) is taken only if it beats the best valid one by a second margin."""
         cfg = self.config
         cam = view.camera
         part_id, color = view.parts[i].part_id, view.parts[i].color
@@ -116,8 +133,7 @@ class RenderCompareCorrector:
         for yaw in part.distinct_yaws:
             sel = np.flatnonzero(cands[:, 3] == yaw)
             if len(sel):
-                rough[sel] = self._rough(view, (part_id, color, yaw), cands[sel], manual,
-                                         rest_err)
+                rough[sel] = self._rough(view, (part_id, color, yaw), cands[sel], manual, rest_err)
         order = np.argsort(rough, kind="stable")[: cfg.finalists]
         scored = []
         for idx in order:
@@ -127,31 +143,50 @@ class RenderCompareCorrector:
         placed = self.sprites.place(cam, (part_id, color, current.yaw), current)
         here = _delta(placed, manual, rest_err, rest_depth, cfg.depth_tol)
         need = cfg.margin * cfg.margin_unit * max(int(placed.sprite.mask.sum()), 1)
+        valid = loose = None
         for score, pose in sorted(scored, key=lambda s: (s[0], s[1])):
-            if score > here - need:
-                return None
-            if shape.check(part_id, pose) is None:
-                return pose
-        return None
+            if score > here - need or (valid is not None and loose is not None):
+                break
+            reason = shape.check(part_id, pose)
+            if reason is None:
+                valid = valid or (score, pose)
+            elif reason not in HARD_REASONS:
+                loose = loose or (score, pose)
+        if loose is not None and loose[0] <= here - cfg.loose_factor * need:
+            if valid is None or loose[0] < valid[0] - cfg.loose_factor * need:
+                return loose[1]
+        return None if valid is None else valid[1]
 
     def _candidates(self, shape: Assembly, part, current: Pose) -> np.ndarray:
-        """Rows (hx, y, hz, yaw): connection-mated placements, or ground poses if none."""
+        """Rows (hx, y, hz, yaw): connection-mated placements (or ground poses on an empty
+        shape), plus lattice poses near the current one at the heights of free studs."""
         yaws = part.distinct_yaws
-        poses = np.zeros((0, 4), np.int32)
+        rows = []
         if len(shape):
-            poses, _ = connection_candidates(shape, part, yaws)
-        if not len(poses):
-            r = self.config.ground_radius
-            hx, _, hz = current.half
-            d = np.arange(-r, r + 1)
-            gx, gz = np.meshgrid(hx + d, hz + d, indexing="ij")
-            poses = np.concatenate([
-                np.column_stack([gx.ravel(), np.zeros(gx.size, int), gz.ravel(),
-                                 np.full(gx.size, y)]) for y in yaws]).astype(np.int32)
-        return poses
+            rows.append(connection_candidates(shape, part, yaws)[0])
+            levels = set(int(v) for v in shape.free_studs()[:, 1]) | {current.y}
+            r = self.config.loose_radius
+        else:
+            levels, r = {0}, self.config.ground_radius
+        hx, _, hz = current.half
+        d = np.arange(-r, r + 1)
+        gx, gz = (g.ravel() for g in np.meshgrid(hx + d, hz + d, indexing="ij"))
+        for y in sorted(levels):
+            for yaw in yaws:
+                rows.append(
+                    np.column_stack([gx, np.full(gx.size, y), gz, np.full(gx.size, yaw)])
+                )
+        poses = np.unique(np.concatenate(rows).astype(np.int32), axis=0)
+        return poses[poses[:, 1] >= 0]
 
-    def _rough(self, view: StepView, key: tuple[str, int, int], rows: np.ndarray,
-               manual: np.ndarray, rest_err: np.ndarray) -> np.ndarray:
+    def _rough(
+        self,
+        view: StepView,
+        key: tuple[str, int, int],
+        rows: np.ndarray,
+        manual: np.ndarray,
+        rest_err: np.ndarray,
+    ) -> np.ndarray:
         """Cheap dE of many candidates of one yaw: a pixel subsample, occlusion ignored."""
         cam = view.camera
         sprite = self.sprites.get(cam, key)
@@ -162,7 +197,7 @@ class RenderCompareCorrector:
         ys, xs = ys[::step], xs[::step]
         colors = sprite.color[ys, xs]  # (P, 3)
         world = rows[:, :3] * np.array([10.0, 8.0, 10.0])
-        px, _ = cam.project(world)
+        px, _ = self.sprites.project(world)
         tops = np.rint(px[:, 1] - sprite.origin[1]).astype(np.int64)
         lefts = np.rint(px[:, 0] - sprite.origin[0]).astype(np.int64)
         rr = tops[:, None] + ys[None, :]
@@ -187,7 +222,7 @@ def _window(placed: Placed, shape: tuple[int, int]):
     if r1 <= r0 or c1 <= c0:
         return None
     img = np.s_[r0:r1, c0:c1]
-    spr = np.s_[r0 - placed.top:r1 - placed.top, c0 - placed.left:c1 - placed.left]
+    spr = np.s_[r0 - placed.top : r1 - placed.top, c0 - placed.left : c1 - placed.left]
     return img, spr
 
 
@@ -209,8 +244,9 @@ def _paste(color: np.ndarray, depth: np.ndarray, placed: Placed, tol: float) -> 
     depth[img][vis] = (placed.sprite.depth[spr] + np.float32(placed.depth_shift))[vis]
 
 
-def _delta(placed: Placed, manual: np.ndarray, rest_err: np.ndarray, rest_depth: np.ndarray,
-           tol: float) -> float:
+def _delta(
+    placed: Placed, manual: np.ndarray, rest_err: np.ndarray, rest_depth: np.ndarray, tol: float
+) -> float:
     """Exact dE of one pasted sprite (module docstring); pixels off the image cost BIG."""
     s = placed.sprite
     total = float(s.mask.sum())

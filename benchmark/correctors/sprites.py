@@ -37,6 +37,26 @@ class Sprite:
 
 
 @dataclass(frozen=True)
+class Projector:
+    """`Camera.project` as one affine map (world LDU -> col, row, depth), computed once."""
+
+    a: np.ndarray  # (3, 3)
+    b: np.ndarray  # (3,)
+
+    @classmethod
+    def of(cls, camera: Camera) -> Projector:
+        pts = np.vstack([np.zeros(3), np.eye(3)])
+        px, depth = camera.project(pts)
+        out = np.column_stack([px, depth])  # (4, 3)
+        return cls((out[1:] - out[0]).T.copy(), out[0].copy())
+
+    def __call__(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Pixels (N, 2) as (col, row) and eye depth (N,) of world points (N, 3)."""
+        out = np.asarray(points, dtype=float).reshape(-1, 3) @ self.a.T + self.b
+        return out[:, :2], out[:, 2]
+
+
+@dataclass(frozen=True)
 class Placed:
     """A sprite pasted at a pose: its top-left pixel in the image and the depth shift (LDU)."""
 
@@ -54,6 +74,7 @@ class SpriteCache:
         self.catalog = catalog
         self._camera: Camera | None = None
         self._sprites: dict[SpriteKey, Sprite] = {}
+        self.project: Projector | None = None
 
     def get(self, camera: Camera, key: SpriteKey) -> Sprite:
         """The sprite of (part id, colour, yaw) seen through `camera`."""
@@ -64,6 +85,7 @@ class SpriteCache:
         """Render every missing sprite among `keys`, packed into as few renders as possible."""
         if camera != self._camera:
             self._camera, self._sprites = camera, {}
+            self.project = Projector.of(camera)
         missing = sorted({self._canonical(k) for k in keys} - set(self._sprites))
         if missing:
             self._render(camera, missing)
@@ -71,9 +93,14 @@ class SpriteCache:
     def place(self, camera: Camera, key: SpriteKey, pose: Pose) -> Placed:
         """Where the sprite of `key` lands for a part at `pose`."""
         sprite = self.get(camera, key)
-        (col, row), depth = _project_origin(camera, pose)
-        return Placed(sprite, int(round(row - sprite.origin[1])),
-                      int(round(col - sprite.origin[0])), depth - sprite.origin_depth)
+        px, depth = self.project(pose.translation_ldu())
+        col, row, depth = float(px[0, 0]), float(px[0, 1]), float(depth[0])
+        return Placed(
+            sprite,
+            int(round(row - sprite.origin[1])),
+            int(round(col - sprite.origin[0])),
+            depth - sprite.origin_depth,
+        )
 
     def _canonical(self, key: SpriteKey) -> SpriteKey:
         """Yaws that give the same geometry share one sprite."""
@@ -85,14 +112,19 @@ class SpriteCache:
         """Pixel offsets (col0, row0, col1, row1) of the part's image around its origin."""
         part = self.catalog[key[0]]
         lo, hi = part.mesh.bounds
-        corners = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1])
-                            for z in (lo[2], hi[2])])
+        corners = np.array(
+            [[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])]
+        )
         rot = Pose(0, 0, 0, key[2]).rotation()
         px, _ = camera.project(corners @ rot.T)
         o, _ = camera.project(np.zeros((1, 3)))
         d = px - o
-        return float(d[:, 0].min()), float(d[:, 1].min()), float(d[:, 0].max()), \
-            float(d[:, 1].max())
+        return (
+            float(d[:, 0].min()),
+            float(d[:, 1].min()),
+            float(d[:, 0].max()),
+            float(d[:, 1].max()),
+        )
 
     def _render(self, camera: Camera, keys: list[SpriteKey]) -> None:
         """Shelf-pack the sprites into frames of the camera's size and render each frame."""
@@ -133,7 +165,7 @@ class SpriteCache:
             for j, (key, top, left, w, h, _oc, _orow) in enumerate(frame):
                 px, depth = camera.project(targets[j][None, :])
                 col, row = float(px[0, 0]), float(px[0, 1])
-                sl = np.s_[top:top + h, left:left + w]
+                sl = np.s_[top : top + h, left : left + w]
                 mask = res.masks[sl] == j
                 self._sprites[key] = Sprite(
                     mask=mask,
@@ -142,12 +174,6 @@ class SpriteCache:
                     origin=(col - left, row - top),
                     origin_depth=float(depth[0]),
                 )
-
-
-def _project_origin(camera: Camera, pose: Pose) -> tuple[tuple[float, float], float]:
-    """Pixel (col, row) and eye depth of a pose's origin."""
-    px, depth = camera.project(pose.translation_ldu()[None, :])
-    return (float(px[0, 0]), float(px[0, 1])), float(depth[0])
 
 
 def _pixel_to_world(camera: Camera, col: float, row: float) -> np.ndarray:

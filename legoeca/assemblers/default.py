@@ -18,34 +18,41 @@ import numpy as np
 from ..assembly import Assembly, Placement, Pose
 from ..camera import Camera
 from ..parts import Part
-from .base import StepInput, StepPart
-from .evidence import Evidence
+from .base import StepInput
+from .evidence import Evidence, level_index
 from .lifting import connection_candidates, ground_candidates
-from .scoring import Footprint, footprint, score_candidates
-from .templates import Projection, Template, build_template
+from .scoring import Footprint, footprint, score_points
+from .templates import HALF_UNITS_LDU, Projection, Template, render_template
 
 
 @dataclass(frozen=True)
 class DefaultAssemblerConfig:
     """Knobs of the default assembler (pixels are working-resolution pixels)."""
 
-    work_size: int = 256  # longest image side used internally
-    blur: float = 1.0  # Gaussian blur sigma (px) of both images before comparing
+    work_size: int = 512  # longest image side used internally
+    blur: float = 0.0  # Gaussian blur sigma (px) of both images before comparing
     tau_color: float = 40.0  # colour-match width, 0..255 RGB distance
     tau_change: float = 24.0  # change-detection width, 0..255 RGB distance
+    edge_sigma: float = 1.0  # px, Laplacian-of-Gaussian scale of the line detector
+    tau_edge: float = 12.0  # line-response width (luma units per px^2)
+    edge_weight: float = 0.0  # weight of an edge sample against a surface sample
+    roi_margin: int = 48  # px (per 512) evaluated around the changed pixels
     depth_tol: float = 6.0  # LDU a point may lie behind the shape so far and still show
     max_checks: int = 64  # validity checks per part before falling back
+    refine_rounds: int = 0  # coordinate-descent rounds on the joint score (0: greedy only)
+    refine_top: int = 8  # valid alternatives tried per part and round
     ground_radius: int = 20  # half studs searched around the evidence on an empty shape
 
 
 @dataclass(frozen=True)
-class _Choice:
-    """The chosen placement of one part type and what it explains."""
+class _Step:
+    """What the search of one step works with."""
 
-    score: float
-    pose: Pose
-    valid: bool
-    row: np.ndarray  # (hx, y, hz, yaw)
+    step: StepInput
+    ev: Evidence
+    proj: Projection
+    maps: dict[int, np.ndarray]  # LDraw colour -> evidence (levels, h * w) in -1..1
+    lines: np.ndarray  # (1, h * w) line evidence in -1..1
 
 
 class DefaultAssembler:
@@ -79,6 +86,15 @@ class DefaultAssembler:
     # -- the protocol ---------------------------------------------------------------------------
     def assemble(self, step: StepInput) -> list[Pose]:
         """One pose per entry of `step.parts`, in that order."""
+        ctx = self._context(step)
+        rows, valid = self._greedy(ctx)
+        if len(rows) > 1 and self.config.refine_rounds:
+            rows = self._refine(ctx, rows, valid)
+        return [Pose.from_half(*(int(v) for v in r)) for r in rows]
+
+    # -- search ---------------------------------------------------------------------------------
+    def _context(self, step: StepInput) -> _Step:
+        """Evidence maps and camera maps of one step."""
         cfg = self.config
         cam = step.camera
         scale = cfg.work_size / max(cam.width, cam.height)
@@ -87,92 +103,197 @@ class DefaultAssembler:
         before = self._render_before(step.shape, cam)
         ev = Evidence.build(step.image, before.color, before.depth,
                             (work_cam.width, work_cam.height), cfg.blur, cfg.tau_color,
-                            cfg.tau_change)
-        proj = Projection.of(work_cam)
-        maps = {c: ev.score_map(c) for c in sorted({p.color for p in step.parts})}
-        depth = ev.depth.copy()
-        shape = step.shape.copy()
-        poses: list[Pose | None] = [None] * len(step.parts)
-        remaining = list(range(len(step.parts)))
+                            cfg.tau_change, cfg.edge_sigma, cfg.tau_edge,
+                            round(cfg.roi_margin * work_cam.width / 512))
+        maps = {c: ev.score_maps(c) for c in sorted({p.color for p in step.parts})}
+        return _Step(step, ev, Projection.of(work_cam), maps, ev.edges.reshape(1, -1))
+
+    def _greedy(self, ctx: _Step) -> tuple[list[np.ndarray], list[bool]]:
+        """Place parts one at a time, the best-scoring part type first; a placed part's pixels
+        stop counting for later parts of its colour."""
+        parts = ctx.step.parts
+        maps = {c: m.copy() for c, m in ctx.maps.items()}
+        depth = ctx.ev.depth.copy()
+        shape = ctx.step.shape.copy()
+        rows: list[np.ndarray | None] = [None] * len(parts)
+        valid = [False] * len(parts)
+        remaining = list(range(len(parts)))
         while remaining:
-            groups = sorted({(step.parts[i].part_id, step.parts[i].color) for i in remaining})
-            choices = [(self._choose(shape, StepPart(pid, col), maps[col], depth, proj, cam),
-                        pid, col) for pid, col in groups]
-            best, pid, col = max(choices, key=lambda c: (c[0].valid, c[0].score))
-            i = next(j for j in remaining if (step.parts[j].part_id, step.parts[j].color)
-                     == (pid, col))
-            poses[i] = best.pose
+            groups = sorted({(parts[i].part_id, parts[i].color) for i in remaining})
+            best = None
+            for pid, col in groups:
+                cands = self._candidates(ctx, shape, pid, maps[col], depth)
+                row, ok, score = self._first_valid(shape, pid, cands)
+                if best is None or (ok, score) > (best[1], best[2]):
+                    best = (row, ok, score, pid, col)
+            row, ok, _, pid, col = best
+            i = next(j for j in remaining if (parts[j].part_id, parts[j].color) == (pid, col))
+            rows[i], valid[i] = row, ok
             remaining.remove(i)
-            part = shape.catalog[pid]
-            fp = footprint(self._template(part, best.pose.yaw, cam), best.row, depth, proj,
-                           cfg.depth_tol)
-            _explain(maps, col, fp, depth)
-            shape.add(Placement(pid, best.pose, col), check=False)
-        return [p for p in poses if p is not None]
+            fp = self._footprint(ctx, pid, row, maps[col], depth)
+            _explain(maps[col], fp, depth)
+            shape.add(Placement(pid, _pose(row), col), check=False)
+        return [r for r in rows if r is not None], valid
+
+    def _refine(self, ctx: _Step, rows: list[np.ndarray], valid: list[bool]) -> list[np.ndarray]:
+        """Coordinate descent on the joint score: re-seat one part at a time among its best
+        candidates given the others, keeping a change only if the whole step scores higher."""
+        cfg, parts = self.config, ctx.step.parts
+        rows = [r.copy() for r in rows]
+        best = self._joint(ctx, rows)
+        for _ in range(cfg.refine_rounds):
+            changed = False
+            for i in range(len(parts)):
+                others = [Placement(parts[j].part_id, _pose(rows[j]), parts[j].color)
+                          for j in range(len(parts)) if j != i]
+                shape = ctx.step.shape.copy()
+                depth = ctx.ev.depth.copy()
+                for o in others:
+                    shape.add(o, check=False)
+                    fp = self._footprint(ctx, o.part_id, np.array([*o.pose.half, o.pose.yaw]),
+                                         ctx.maps[o.color], depth)
+                    _explain(None, fp, depth)
+                cands = self._candidates(ctx, shape, parts[i].part_id, ctx.maps[parts[i].color],
+                                         depth)
+                for row in self._valid_rows(shape, parts[i].part_id, cands, cfg.refine_top):
+                    if np.array_equal(row, rows[i]):
+                        continue
+                    trial = rows[:i] + [row] + rows[i + 1:]
+                    score = self._joint(ctx, trial)
+                    if score > best + 1e-6 and self._sequential(ctx, trial):
+                        rows, best, changed = trial, score, True
+            if not changed:
+                break
+        return rows
+
+    def _joint(self, ctx: _Step, rows: list[np.ndarray]) -> float:
+        """Evidence summed over the pixels the step's parts cover, each pixel counted once for
+        the part nearest the eye there (the way the image shows them)."""
+        fps = [self._footprint(ctx, sp.part_id, row, ctx.maps[sp.color], ctx.ev.depth)
+               for sp, row in zip(ctx.step.parts, rows, strict=True)]
+        flat = np.concatenate([fp.pixels for fp in fps])
+        if not len(flat):
+            return 0.0
+        depth = np.concatenate([fp.depth for fp in fps])
+        values = np.concatenate([fp.values for fp in fps])
+        order = np.lexsort((depth, flat))
+        flat, values = flat[order], values[order]
+        first = np.ones(len(flat), bool)
+        first[1:] = flat[1:] != flat[:-1]
+        return float(values[first].sum())
+
+    def _sequential(self, ctx: _Step, rows: list[np.ndarray]) -> bool:
+        """Whether the poses can be added one by one, in some order, each valid when added."""
+        shape = ctx.step.shape.copy()
+        todo = list(range(len(rows)))
+        while todo:
+            for i in todo:
+                pid = ctx.step.parts[i].part_id
+                if shape.check(pid, _pose(rows[i])) is None:
+                    shape.add(Placement(pid, _pose(rows[i]), ctx.step.parts[i].color),
+                              check=False)
+                    todo.remove(i)
+                    break
+            else:
+                return False
+        return True
 
     # -- internals ------------------------------------------------------------------------------
+    def _renderer_for(self, cam: Camera):
+        """The renderer given at construction, or this assembler's own (made on first use)."""
+        if self._renderer is None:
+            from ..render import Renderer
+
+            self._renderer = Renderer(cam.width, cam.height)
+            self._owns_renderer = True
+        return self._renderer
+
     def _render_before(self, shape: Assembly, cam: Camera):
         """Colour and depth of the shape before, at the renderer's size."""
         from ..scene import scene_items
 
-        r = self._renderer
-        if r is None or (self._owns_renderer and (r.width, r.height) != (cam.width, cam.height)):
-            self.close()
-            from ..render import Renderer
-
-            self._renderer = r = Renderer(cam.width, cam.height)
-            self._owns_renderer = True
+        r = self._renderer_for(cam)
         rcam = replace(cam, width=r.width, height=r.height)
         return r.render(scene_items(shape.placements, shape.catalog), rcam, color=True,
                         masks=False, depth=True)
 
-    def _template(self, part: Part, yaw: int, cam: Camera) -> Template:
+    def _template(self, part: Part, yaw: int, cam: Camera) -> tuple[Template, np.ndarray]:
+        """The part's template for this view direction (drawn once, then cached) and the
+        evidence level of each of its surface points."""
         key = (part.id, yaw, round(cam.elevation, 6), round(cam.azimuth, 6))
-        t = self._templates.get(key)
-        if t is None:
-            t = build_template(part, yaw, cam.direction)
-            self._templates[key] = t
-        return t
+        hit = self._templates.get(key)
+        if hit is None:
+            t = render_template(part, yaw, cam, self._renderer_for(cam))
+            hit = (t, level_index(t.shade))
+            self._templates[key] = hit
+        return hit
 
-    def _choose(self, shape: Assembly, sp: StepPart, evidence: np.ndarray, depth: np.ndarray,
-                proj: Projection, cam: Camera) -> _Choice:
-        """The best-scoring valid placement of one part (or the best-scoring one if none)."""
+    def _footprint(self, ctx: _Step, part_id: str, row: np.ndarray, table: np.ndarray,
+                   depth: np.ndarray) -> Footprint:
+        t, levels = self._template(ctx.step.shape.catalog[part_id], int(row[3]), ctx.step.camera)
+        return footprint(t.points, levels, row, table, depth, ctx.proj, self.config.depth_tol)
+
+    def _candidates(self, ctx: _Step, shape: Assembly, part_id: str, evidence: np.ndarray,
+                    depth: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Candidate pose rows of one part on `shape`, best first, and their scores."""
         cfg = self.config
-        part = shape.catalog[sp.part_id]
+        part = shape.catalog[part_id]
         yaws = part.distinct_yaws
         if len(shape):
             poses, votes = connection_candidates(shape, part, yaws)
         else:
             poses, votes = np.zeros((0, 4), np.int32), np.zeros(0, np.int64)
         if not len(poses):
-            poses, votes = ground_candidates(proj, evidence, part, yaws, cfg.ground_radius)
+            poses, votes = ground_candidates(ctx.proj, evidence.max(axis=0).reshape(
+                ctx.ev.depth.shape), part, yaws, cfg.ground_radius)
         scores = np.zeros(len(poses), np.float32)
         for yaw in yaws:
             sel = poses[:, 3] == yaw
             if sel.any():
-                scores[sel] = score_candidates(self._template(part, yaw, cam), poses[sel],
-                                               evidence, depth, proj, cfg.depth_tol)
-        key_depth = proj.depth(poses[:, :3] * np.array([10.0, 8.0, 10.0])
-                               + np.array(part.keypoint))
+                t, levels = self._template(part, yaw, ctx.step.camera)
+                scores[sel] = score_points(t.points, levels, poses[sel], evidence, depth,
+                                           ctx.proj, cfg.depth_tol)
+                if cfg.edge_weight:
+                    scores[sel] += cfg.edge_weight * score_points(
+                        t.edges, np.zeros(len(t.edges), np.int64), poses[sel], ctx.lines,
+                        depth, ctx.proj, cfg.depth_tol)
+        key_depth = ctx.proj.depth(poses[:, :3] * HALF_UNITS_LDU + np.array(part.keypoint))
         # best score, then most votes, then nearer the eye, then the pose itself (determinism)
         order = np.lexsort((poses[:, 3], poses[:, 2], poses[:, 1], poses[:, 0], key_depth,
                             -votes, -scores))
-        for idx in order[: cfg.max_checks]:
-            pose = Pose.from_half(*(int(v) for v in poses[idx]))
-            if shape.check(sp.part_id, pose) is None:
-                return _Choice(float(scores[idx]), pose, True, poses[idx])
-        idx = order[0]
-        return _Choice(float(scores[idx]), Pose.from_half(*(int(v) for v in poses[idx])), False,
-                       poses[idx])
+        return poses[order], scores[order]
+
+    def _first_valid(self, shape: Assembly, part_id: str,
+                     cands: tuple[np.ndarray, np.ndarray]) -> tuple[np.ndarray, bool, float]:
+        """The best-scoring valid candidate, or the best-scoring one when none is valid."""
+        poses, scores = cands
+        for k in range(min(len(poses), self.config.max_checks)):
+            if shape.check(part_id, _pose(poses[k])) is None:
+                return poses[k], True, float(scores[k])
+        return poses[0], False, float(scores[0])
+
+    def _valid_rows(self, shape: Assembly, part_id: str, cands: tuple[np.ndarray, np.ndarray],
+                    n: int) -> list[np.ndarray]:
+        """Up to `n` valid candidates, best first (among the first `max_checks`)."""
+        out = []
+        for row in cands[0][: self.config.max_checks]:
+            if shape.check(part_id, _pose(row)) is None:
+                out.append(row)
+                if len(out) == n:
+                    break
+        return out
 
 
-def _explain(maps: dict[int, np.ndarray], color: int, fp: Footprint, depth: np.ndarray) -> None:
+def _pose(row: np.ndarray) -> Pose:
+    return Pose.from_half(int(row[0]), int(row[1]), int(row[2]), int(row[3]))
+
+
+def _explain(own: np.ndarray | None, fp: Footprint, depth: np.ndarray) -> None:
     """A placed part explains the pixels it covers that showed its colour: they turn neutral
-    for every later part; its depth joins the working depth map."""
-    own = maps[color].ravel()
-    hit = fp.pixels[own[fp.pixels] > 0]
-    for m in maps.values():
-        m.ravel()[hit] = 0.0
+    in its colour's evidence (`own`, if given); its depth joins the working depth map."""
+    if own is not None:
+        hit = fp.pixels[fp.values > 0]
+        own[:, hit] = np.minimum(own[:, hit], 0.0)
     d = depth.ravel()
     cur = d[fp.pixels]
     d[fp.pixels] = np.where((cur == 0) | (fp.depth < cur), fp.depth, cur)

@@ -2,8 +2,8 @@
 
 The manual image (after the step) is compared with a clean render of the shape before the
 step, both resampled to the working resolution and blurred against noise. A pixel is evidence
-for colour c when it matches c up to the shading's brightness factor and it changed; an
-unchanged pixel that already showed colour c (an old part of the same colour) is neutral.
+for colour c at brightness k when it matches k x c and it changed; an unchanged pixel that
+already showed that colour (an old part of the same colour) is neutral.
 """
 
 from __future__ import annotations
@@ -12,13 +12,14 @@ from dataclasses import dataclass
 
 import numpy as np
 from PIL import Image
-from scipy.ndimage import gaussian_filter
+from scipy.ndimage import gaussian_filter, gaussian_laplace
 
 from ..colors import rgb
 
-# The manual shading multiplies a part's colour by a factor in [AMBIENT, AMBIENT + DIFFUSE];
-# a little slack either side absorbs blur and resampling.
-BRIGHTNESS = (0.42, 1.05)
+# Brightness levels at which the evidence of a colour is tabulated (the manual shades a
+# part's colour by a factor in 0.5..1; templates say which factor each point gets).
+LEVELS = np.linspace(0.5, 1.0, 11, dtype=np.float32)
+LUMA = np.array([0.299, 0.587, 0.114], np.float32)
 
 
 def resample(image: np.ndarray, width: int, height: int) -> np.ndarray:
@@ -48,34 +49,30 @@ def resample_depth(depth: np.ndarray, width: int, height: int) -> np.ndarray:
     return np.where(np.isfinite(far), far, 0.0).astype(np.float32)
 
 
-def color_match(image: np.ndarray, color: np.ndarray, tau: float) -> np.ndarray:
-    """Soft match (0..1) of each pixel with `color` (0..255 RGB) up to a brightness factor."""
-    v = np.asarray(color, np.float32)
-    k = np.clip(image @ v / float(v @ v + 1e-6), *BRIGHTNESS)
-    resid = image - k[..., None] * v
-    d2 = np.einsum("hwc,hwc->hw", resid, resid)
-    return np.exp(-d2 / np.float32(2.0 * tau * tau))
-
-
 @dataclass
 class Evidence:
     """The working-resolution image, the render of the shape before, and the change map."""
 
     image: np.ndarray  # (h, w, 3) float32, blurred
     before: np.ndarray  # (h, w, 3) float32, blurred
-    before_fg: np.ndarray  # (h, w) bool: the shape before covers the pixel
+    before_fg: np.ndarray  # (h, w) float32: 1 where the shape before covers the pixel
     depth: np.ndarray  # (h, w) float32 eye distance of the shape before (0 background)
     changed: np.ndarray  # (h, w) float32 in 0..1
+    edges: np.ndarray  # (h, w) float32 in -1..1: +1 on drawn lines and colour steps
     tau_color: float
+    roi: tuple[int, int, int, int]  # rows r0:r1, cols c0:c1 around the changed pixels
 
     @classmethod
     def build(cls, image: np.ndarray, before_color: np.ndarray, before_depth: np.ndarray,
-              size: tuple[int, int], blur: float, tau_color: float,
-              tau_change: float) -> Evidence:
-        """Resample both images to `size` (w, h), blur them, and measure the change."""
+              size: tuple[int, int], blur: float, tau_color: float, tau_change: float,
+              edge_sigma: float, tau_edge: float, roi_margin: int) -> Evidence:
+        """Resample both images to `size` (w, h), blur them, and measure the change and the
+        line response (|Laplacian of Gaussian| of the luma, as MEPNet's edge input)."""
         w, h = size
         img = resample(image, w, h)
         bef = resample(before_color, w, h)
+        log = np.abs(gaussian_laplace(img @ LUMA, edge_sigma, mode="nearest"))
+        edges = 1.0 - 2.0 * np.exp(-(log * log) / np.float32(2.0 * tau_edge * tau_edge))
         if blur > 0:
             img = gaussian_filter(img, (blur, blur, 0), mode="nearest")
             bef = gaussian_filter(bef, (blur, blur, 0), mode="nearest")
@@ -83,16 +80,49 @@ class Evidence:
         diff = img - bef
         d2 = np.einsum("hwc,hwc->hw", diff, diff)
         changed = 1.0 - np.exp(-d2 / np.float32(2.0 * tau_change * tau_change))
-        return cls(img, bef, depth > 0, depth, changed.astype(np.float32), tau_color)
+        return cls(img, bef, (depth > 0).astype(np.float32), depth, changed.astype(np.float32),
+                   edges.astype(np.float32), tau_color, _roi(changed > 0.5, roi_margin))
 
-    def score_map(self, color_code: int) -> np.ndarray:
-        """Per-pixel evidence in -1..1 that a new part of this LDraw colour shows there.
 
-        +1: matches the colour and changed; 0: matches but unchanged over an old part (it may
-        be hidden behind an old part of the same colour); -1: does not match, or unchanged
-        background.
+    def score_maps(self, color_code: int) -> np.ndarray:
+        """Evidence (len(LEVELS), h * w) in -1..1 that a new part of this LDraw colour, shaded
+        to each brightness level, shows at each pixel.
+
+        +1: the pixel matches and changed; 0: it matches but is unchanged over an old part (an
+        old part of the same colour may look the same); -1: no match, or unchanged background.
+        Only the region of interest around the change is evaluated; outside it is -1.
         """
         c = np.array(rgb(color_code), np.float32) * 255.0
-        m = color_match(self.image, c, self.tau_color)
-        fg = self.before_fg.astype(np.float32)
-        return m * (2.0 * self.changed + (1.0 - self.changed) * fg) - 1.0
+        h, w = self.changed.shape
+        out = np.full((len(LEVELS), h, w), -1.0, np.float32)
+        r0, r1, c0, c1 = self.roi
+        if r1 <= r0 or c1 <= c0:
+            return out.reshape(len(LEVELS), -1)
+        ch = self.changed[r0:r1, c0:c1]
+        weight = 2.0 * ch + (1.0 - ch) * self.before_fg[r0:r1, c0:c1]
+        img = self.image[r0:r1, c0:c1]
+        # |I - k c|^2 = |I|^2 - 2 k (I . c) + k^2 |c|^2, so each level costs a few array ops
+        sq = np.einsum("hwc,hwc->hw", img, img)
+        dot = img @ c
+        cc = float(c @ c)
+        inv = np.float32(-1.0 / (2.0 * self.tau_color * self.tau_color))
+        for i, k in enumerate(LEVELS):
+            d2 = sq - np.float32(2.0 * k) * dot + np.float32(k * k * cc)
+            m = np.exp(d2 * inv)
+            out[i, r0:r1, c0:c1] = m * weight - 1.0
+        return out.reshape(len(LEVELS), -1)
+
+
+def _roi(mask: np.ndarray, margin: int) -> tuple[int, int, int, int]:
+    """Bounding box (r0, r1, c0, c1) of the True pixels grown by `margin`; empty if none."""
+    rows, cols = np.flatnonzero(mask.any(axis=1)), np.flatnonzero(mask.any(axis=0))
+    if not len(rows):
+        return 0, 0, 0, 0
+    h, w = mask.shape
+    return (max(rows[0] - margin, 0), min(rows[-1] + 1 + margin, h),
+            max(cols[0] - margin, 0), min(cols[-1] + 1 + margin, w))
+
+
+def level_index(shade: np.ndarray) -> np.ndarray:
+    """The nearest entry of LEVELS for each brightness."""
+    return np.abs(np.asarray(shade)[:, None] - LEVELS[None, :]).argmin(axis=1).astype(np.int64)

@@ -1,29 +1,30 @@
 """What a part looks like from the manual camera: surface samples that cover its silhouette.
 
-A template is a set of points on the camera-facing surfaces of a part at one yaw (LDU, part
-frame rotated by the yaw, origin at the pose origin), sampled evenly in the image plane, so
-that counting image evidence at the projected points measures how well a placement explains
-the picture. The camera is orthographic, so projecting a translated template is adding one
-2-D offset: `Projection` holds that affine map.
+A template is the part drawn alone by the manual renderer and back-projected: points on its
+visible surface (LDU, relative to the pose origin) with the brightness the shading gives
+them, and points on its drawn lines, so that comparing the image at the projected points
+measures how well a placement explains the picture. The camera is orthographic, so
+projecting a translated template is adding one 2-D offset: `Projection` holds that map.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
-import trimesh
 
+from ..assembly import Placement, Pose
 from ..camera import Camera
+from ..colors import rgb
 from ..parts import Part
 from ..parts.geometry import HALF, PLATE_HEIGHT
 
-SPACING_LDU = 4.0  # one sample per this many LDU squared of projected area (side length)
-MIN_POINTS, MAX_POINTS = 48, 480
-EDGE_SPACING_LDU = 3.0  # one sample per this many LDU along a visible edge
-MAX_EDGE_POINTS = 480
-CREASE_DEG = 35.0  # the renderer draws a line where the surface turns by more than this
+SPACING_LDU = 3.0  # grid step of the surface samples in the image plane
+EDGE_SPACING_LDU = 3.0  # about one line sample per this many LDU of line
+WHITE = 15  # LDraw colour the templates are drawn in
+LINE_BELOW = 0.4  # brightness under which a template pixel is a drawn line (shading >= 0.5)
 HALF_UNITS_LDU = np.array([HALF, PLATE_HEIGHT, HALF])  # (half stud, plate, half stud) in LDU
+WHITE_RGB = float(np.mean(rgb(WHITE)))
 
 
 @dataclass(frozen=True)
@@ -50,51 +51,52 @@ class Projection:
 
 @dataclass(frozen=True)
 class Template:
-    """Camera-facing surface samples of one part at one yaw (LDU, relative to the pose)."""
+    """What one part at one yaw shows from the camera direction (LDU, relative to the pose).
+
+    `points` lie on its visible surface on a regular grid of the image plane (anchored at the
+    pose origin, so yaws that share a body share its samples), with `shade` the brightness
+    the manual gives each (0..1, the part drawn in white); `edges` lie on its drawn lines.
+    """
 
     part_id: str
     yaw: int
-    points: np.ndarray  # (N, 3) on camera-facing faces
-    edges: np.ndarray  # (M, 3) on visible creases and silhouette edges
-    keypoint: np.ndarray  # (3,) top centre, LDU
+    points: np.ndarray  # (N, 3)
+    shade: np.ndarray  # (N,) float32
+    edges: np.ndarray  # (M, 3)
 
 
-def build_template(part: Part, yaw: int, view_dir: np.ndarray, seed: int = 0) -> Template:
-    """Sample the faces of `part` at `yaw` that face `view_dir` (towards the eye), evenly in
-    the image plane (face weight = area x cosine), deterministically."""
-    mesh: trimesh.Trimesh = part.mesh
-    rot = _yaw_matrix(yaw)
-    normals = mesh.face_normals @ rot.T
-    facing = normals @ np.asarray(view_dir, float)
-    weight = mesh.area_faces * np.clip(facing, 0.0, None)
-    projected_area = float(weight.sum())
-    count = int(np.clip(projected_area / SPACING_LDU**2, MIN_POINTS, MAX_POINTS))
-    pts, _ = trimesh.sample.sample_surface(mesh, count, face_weight=weight, seed=seed)
-    pts = np.asarray(pts, float) @ rot.T
-    key = np.array(part.keypoint, float)
-    edges = _edge_points(mesh, facing, seed) @ rot.T
-    return Template(part.id, yaw, pts, edges, key)
+def render_template(part: Part, yaw: int, camera: Camera, renderer) -> Template:
+    """Draw the part alone, in white, at the origin with `yaw`, seen from the camera's
+    direction at about 1 LDU per pixel, and back-project a grid of its pixels to 3-D."""
+    from ..scene import scene_items
+
+    w, h = renderer.width, renderer.height
+    radius = float(np.linalg.norm(np.abs(part.mesh.bounds).max(axis=0))) * 1.05 + 2.0
+    ldu_px = max(1.0, 2.0 * radius / min(w, h))
+    cam = replace(camera, target=(0.0, 0.0, 0.0), half_extent=ldu_px * max(w, h) / 2.0,
+                  width=w, height=h, distance=radius + 1000.0)
+    res = renderer.render(scene_items([Placement(part.id, Pose(0, 0, 0, yaw), WHITE)]), cam,
+                          color=True, masks=True, depth=True)
+    fg = res.masks >= 0
+    value = res.color.astype(np.float32).mean(axis=2) / 255.0 / WHITE_RGB
+    line = fg & (value < LINE_BELOW)
+    rows, cols = np.mgrid[0:h, 0:w]
+    dr, dc = rows - h // 2, cols - w // 2
+    stride = max(1, int(round(SPACING_LDU / ldu_px)))
+    grid = (dr % stride == 0) & (dc % stride == 0)
+    surf = fg & ~line & grid
+    edge_grid = (dr * 7 + dc * 13) % max(1, int(round(EDGE_SPACING_LDU / ldu_px))) == 0
+    edge = line & edge_grid
+    return Template(part.id, yaw, _back_project(cam, res.depth, surf),
+                    np.clip(value[surf], 0.0, 1.0), _back_project(cam, res.depth, edge))
 
 
-def _edge_points(mesh: trimesh.Trimesh, facing: np.ndarray, seed: int) -> np.ndarray:
-    """Points along the edges the manual draws as lines: creases with a camera-facing side,
-    and silhouettes (one side facing the camera, the other away)."""
-    f0, f1 = mesh.face_adjacency[:, 0], mesh.face_adjacency[:, 1]
-    front0, front1 = facing[f0] > 1e-3, facing[f1] > 1e-3
-    crease = mesh.face_adjacency_angles > np.radians(CREASE_DEG)
-    keep = (crease & (front0 | front1)) | (front0 != front1)
-    ends = mesh.vertices[mesh.face_adjacency_edges[keep]]  # (E, 2, 3)
-    if not len(ends):
-        return np.zeros((0, 3))
-    lengths = np.linalg.norm(ends[:, 1] - ends[:, 0], axis=1)
-    count = int(np.clip(lengths.sum() / EDGE_SPACING_LDU, 1, MAX_EDGE_POINTS))
-    rng = np.random.default_rng(seed)
-    which = rng.choice(len(ends), size=count, p=lengths / lengths.sum())
-    t = rng.random(count)[:, None]
-    return ends[which, 0] * (1 - t) + ends[which, 1] * t
-
-
-def _yaw_matrix(yaw: int) -> np.ndarray:
-    """The same rotation as `Pose.rotation` (local (x, z) -> (z, -x) per quarter turn)."""
-    c, s = [(1, 0), (0, 1), (-1, 0), (0, -1)][yaw % 4]
-    return np.array([[c, 0, s], [0, 1, 0], [-s, 0, c]], dtype=float)
+def _back_project(cam: Camera, depth: np.ndarray, sel: np.ndarray) -> np.ndarray:
+    """World points (LDU) of the selected pixels' surfaces, from the eye distance."""
+    rows, cols = np.nonzero(sel)
+    x = ((cols + 0.5) / cam.width * 2.0 - 1.0) * cam.xmag
+    y = (1.0 - (rows + 0.5) / cam.height * 2.0) * cam.ymag
+    pose = cam.pose()
+    right, up, back, eye = pose[:3, 0], pose[:3, 1], pose[:3, 2], pose[:3, 3]
+    d = depth[rows, cols].astype(float)
+    return eye + np.outer(x, right) + np.outer(y, up) - np.outer(d, back)

@@ -16,9 +16,10 @@ from dataclasses import dataclass
 
 ENV_VAR = "PYOPENGL_PLATFORM"
 SUPPORTED = ("egl", "osmesa")
-# Probe order when nothing is requested. EGL first: on Mesa it is as fast as OSMesa once the
-# OSMesa context fix is in, it gets real framebuffers, and it uses a GPU when there is one.
-PROBE_ORDER = ("egl", "osmesa")
+# Renderer strings of software rasterisers: there OSMesa is preferred over EGL, because
+# pyrender's EGL path renders into 4x multisampled framebuffers and blits them, which costs
+# 1.3-2x more CPU time on llvmpipe than OSMesa's single-sampled buffer.
+SOFTWARE_RENDERERS = ("llvmpipe", "softpipe", "swrast", "swiftshader", "lavapipe")
 INSTALL_HINTS = {
     "egl": "apt-get install libegl1 libegl-mesa0 libgl1-mesa-dri",
     "osmesa": "apt-get install libosmesa6",
@@ -68,41 +69,61 @@ def active_backend() -> str | None:
     return type(current).__module__.rsplit(".", 1)[-1]
 
 
-def probe_backend(name: str) -> Probe:
-    """Try to open a context with backend `name` in a subprocess (a failure cannot hurt us)."""
-    if name not in SUPPORTED:
-        return Probe(name, False, f"not one of {', '.join(SUPPORTED)}")
-    if ctypes.util.find_library(_LIBRARIES[name]) is None:
-        return Probe(name, False, f"lib{_LIBRARIES[name]} not found")
-    env = {**os.environ, ENV_VAR: name}
+def probe_backends(names: tuple[str, ...] = SUPPORTED) -> dict[str, Probe]:
+    """Try to open a context with each backend, in parallel subprocesses (a crash cannot hurt
+    this process, and a backend's libraries never get loaded here)."""
+    results: dict[str, Probe] = {}
+    running: dict[str, subprocess.Popen] = {}
+    for name in names:
+        if name not in SUPPORTED:
+            results[name] = Probe(name, False, f"not one of {', '.join(SUPPORTED)}")
+        elif ctypes.util.find_library(_LIBRARIES[name]) is None:
+            results[name] = Probe(name, False, f"lib{_LIBRARIES[name]} not found")
+        else:
+            running[name] = subprocess.Popen(
+                [sys.executable, "-c", _PROBE_CODE],
+                env={**os.environ, ENV_VAR: name},
+                stdout=subprocess.PIPE,
+                stderr=subprocess.PIPE,
+                text=True,
+            )
+    for name, proc in running.items():
+        results[name] = _finish(name, proc)
+    return {name: results[name] for name in names}
+
+
+def _finish(name: str, proc: subprocess.Popen) -> Probe:
+    """Wait for one probe subprocess and turn its output into a Probe."""
     try:
-        proc = subprocess.run(
-            [sys.executable, "-c", _PROBE_CODE],
-            env=env,
-            capture_output=True,
-            text=True,
-            timeout=_PROBE_TIMEOUT_S,
-        )
+        out, err = proc.communicate(timeout=_PROBE_TIMEOUT_S)
     except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.communicate()
         return Probe(name, False, f"context creation hung for {_PROBE_TIMEOUT_S:.0f} s")
     if proc.returncode == 0:
-        lines = proc.stdout.strip().splitlines()
+        lines = out.strip().splitlines()
         return Probe(name, True, lines[-1] if lines else "")
-    err = [ln.strip() for ln in proc.stderr.strip().splitlines() if ln.strip()]
-    reason = err[-1] if err else f"exit status {proc.returncode}"
+    lines = [ln.strip() for ln in err.strip().splitlines() if ln.strip()]
+    reason = lines[-1] if lines else f"exit status {proc.returncode}"
     return Probe(name, False, reason[:160])
+
+
+def probe_backend(name: str) -> Probe:
+    """Try to open a context with backend `name` in a subprocess."""
+    return probe_backends((name,))[name]
 
 
 def available_backends() -> dict[str, str | None]:
     """Each supported backend -> None if a context opens here, else a one-line hint."""
-    return {name: probe_backend(name).hint for name in SUPPORTED}
+    return {name: probe.hint for name, probe in probe_backends().items()}
 
 
 def select_backend(preferred: str | None = None) -> str:
     """Decide the backend for this process and export it in PYOPENGL_PLATFORM; return its name.
 
-    Precedence: `preferred`, then PYOPENGL_PLATFORM, then the first of PROBE_ORDER whose probe
-    succeeds. Once OpenGL is imported the platform is fixed: asking for another one raises.
+    Precedence: `preferred`, then PYOPENGL_PLATFORM, then probing (EGL if it runs on a GPU, else
+    OSMesa, else software EGL). Once OpenGL is imported the platform is fixed: asking for
+    another one raises.
     """
     if preferred is not None and preferred not in SUPPORTED:
         raise ValueError(f"unknown backend {preferred!r}; choose one of {SUPPORTED}")
@@ -124,11 +145,26 @@ def select_backend(preferred: str | None = None) -> str:
         if env not in SUPPORTED:
             raise ValueError(f"{ENV_VAR}={env!r} is not supported; use one of {SUPPORTED}")
         return env
-    hints = []
-    for name in PROBE_ORDER:
-        probe = probe_backend(name)
-        if probe.ok:
-            os.environ[ENV_VAR] = name
-            return name
-        hints.append(f"{name}: {probe.hint}")
-    raise RuntimeError("no offscreen OpenGL backend works here; " + "; ".join(hints))
+    name = _best_working_backend()
+    os.environ[ENV_VAR] = name
+    return name
+
+
+def is_software(renderer: str) -> bool:
+    """Whether a GL_RENDERER string names a CPU rasteriser (Mesa llvmpipe and the like)."""
+    return any(word in renderer.lower() for word in SOFTWARE_RENDERERS)
+
+
+def _best_working_backend() -> str:
+    """EGL on a real GPU; otherwise OSMesa if it works (faster on CPU); else software EGL."""
+    probes = probe_backends(("egl", "osmesa"))
+    egl, osmesa = probes["egl"], probes["osmesa"]
+    if egl.ok and not is_software(egl.detail):
+        return "egl"
+    if osmesa.ok:
+        return "osmesa"
+    if egl.ok:
+        return "egl"
+    raise RuntimeError(
+        f"no offscreen OpenGL backend works here; egl: {egl.hint}; osmesa: {osmesa.hint}"
+    )

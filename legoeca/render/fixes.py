@@ -11,6 +11,10 @@ every process, joblib/loky workers included, gets the same fixes:
   frame (and never frees them), and PyOpenGL's per-context stores grow without bound.
   `patch_osmesa_context` makes the lookup return the context address as a plain int, the way
   the EGL/GLX platforms already do.
+* pyrender's EGL platform calls `eglTerminate` when one renderer is deleted. All renderers of
+  a process share the EGL display, so that kills every other live renderer's context
+  (EGL_BAD_DISPLAY on its next call). `patch_egl_terminate` only destroys the renderer's own
+  context and leaves the display initialised for the life of the process.
 """
 
 from __future__ import annotations
@@ -55,12 +59,34 @@ def patch_osmesa_context() -> bool:
     return True
 
 
+def patch_egl_terminate() -> None:
+    """Stop pyrender's EGL renderers from terminating the display that they all share."""
+    from pyrender.platforms import egl
+
+    if getattr(egl.EGLPlatform.delete_context, "_keeps_display", False):
+        return
+
+    def delete_context(self: egl.EGLPlatform) -> None:
+        from OpenGL.EGL import EGL_NO_CONTEXT, EGL_NO_SURFACE, eglDestroyContext, eglMakeCurrent
+
+        if self._egl_display is not None and self._egl_context is not None:
+            eglMakeCurrent(self._egl_display, EGL_NO_SURFACE, EGL_NO_SURFACE, EGL_NO_CONTEXT)
+            eglDestroyContext(self._egl_display, self._egl_context)
+        self._egl_context = None
+        self._egl_display = None
+
+    delete_context._keeps_display = True
+    egl.EGLPlatform.delete_context = delete_context
+
+
 def import_pyrender(backend: str | None = None) -> ModuleType:
     """Select the backend, apply every fix, then import and return pyrender."""
-    select_backend(backend)  # raises if OpenGL is already bound to another backend
+    name = select_backend(backend)  # raises if OpenGL is already bound to another backend
     import OpenGL.platform  # noqa: F401  (binds the platform chosen above)
 
     patch_osmesa_context()
     import pyrender
 
+    if name == "egl":  # importing pyrender.platforms.egl installs the EGL platform: EGL only
+        patch_egl_terminate()
     return pyrender

@@ -132,7 +132,9 @@ class Renderer:
     ) -> RenderResult:
         """One part alone at its pose through `camera`; with `crop`, a tight square around it
         resized to `crop` x `crop` (the whole frame if the part is out of view)."""
-        full = self.render([item], camera, color=color, masks=masks or crop is not None, depth=depth)
+        full = self.render(
+            [item], camera, color=color, masks=masks or crop is not None, depth=depth
+        )
         if crop is None:
             return full
         box = _square_box(full.masks >= 0, CROP_MARGIN)
@@ -175,10 +177,11 @@ class Renderer:
             self._scene.set_pose(node, pose)
             seg_map[node] = id_colors[i]
             corners.append(entry.corners @ pose[:3, :3].T + pose[:3, 3])
-        znear, zfar = _depth_range(corners, camera)
+        cam_pose = camera.pose()
+        znear, zfar = _depth_range(corners, cam_pose, camera.distance)
         self._camera.xmag, self._camera.ymag = camera.xmag, camera.ymag
         self._camera.znear, self._camera.zfar = znear, zfar
-        self._scene.set_pose(self._camera_node, camera.pose())
+        self._scene.set_pose(self._camera_node, cam_pose)
         return seg_map, znear, zfar
 
     def _upload(self, mesh: trimesh.Trimesh) -> _Uploaded | None:
@@ -196,8 +199,9 @@ class Renderer:
             mode=self._pr.constants.GLTF.TRIANGLES,
         )
         lo, hi = np.asarray(mesh.bounds, float)
-        corners = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1])
-                            for z in (lo[2], hi[2])])
+        corners = np.array(
+            [[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])]
+        )
         entry = _Uploaded(weakref.ref(mesh), self._pr.Mesh(primitives=[primitive]), corners)
         self._uploaded[id(mesh)] = entry
         return entry
@@ -213,13 +217,16 @@ class Renderer:
             self._forget(key)
 
 
-def _depth_range(corners: list[np.ndarray], camera: Camera) -> tuple[float, float]:
+def _depth_range(
+    corners: list[np.ndarray], cam_pose: np.ndarray, distance: float
+) -> tuple[float, float]:
     """znear/zfar that just cover the items' bounding boxes (tight range = precise depth)."""
     if not corners:
-        return max(camera.distance - 1.0, 1.0), camera.distance + 1.0
+        return max(distance - 1.0, 1.0), distance + 1.0
     pts = np.concatenate(corners)
-    view = camera.view()
-    d = -(pts @ view[2, :3] + view[2, 3])
+    # Eye distance along the view direction: -(camera z) = (eye - p) . back.
+    back, eye = cam_pose[:3, 2], cam_pose[:3, 3]
+    d = eye @ back - pts @ back
     pad = _DEPTH_PAD + 0.01 * float(d.max() - d.min())
     znear = max(float(d.min()) - pad, 1.0)
     return znear, max(float(d.max()) + pad, znear + 1.0)

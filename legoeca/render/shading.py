@@ -3,7 +3,7 @@
 The renderer draws every item once in a flat id colour (exact masks, no lighting). Everything
 else comes from that id image and the depth image: surface normals from depth differences
 (orthographic, so exact on flat faces), directional + ambient shading, and dark lines where the
-instance, the depth or the normal changes, as in a printed instruction booklet.
+instance changes, the depth jumps or the surface bends, as in a printed instruction booklet.
 """
 
 from __future__ import annotations
@@ -124,10 +124,10 @@ def shade(ids: np.ndarray, depth: np.ndarray, colors: np.ndarray, camera: Camera
     gx = _slope_and_lines(ids, far, s, 1, edge)
     gy = _slope_and_lines(ids, far, s, 0, edge)
     # Camera-space normal (x right, y up, z towards the eye) is (gx / s, -gy / s, 1), normalised.
-    lx, ly, lz = _camera_light(camera) / np.float32(1.0)
-    ndl = gx * (lx / s)
-    ndl -= gy * (ly / s)
-    ndl += lz
+    lx, ly, lz = camera_light(camera)
+    ndl = gx * np.float32(lx / s)
+    ndl -= gy * np.float32(ly / s)
+    ndl += np.float32(lz)
     gx *= gx
     gy *= gy
     gx += gy
@@ -139,16 +139,18 @@ def shade(ids: np.ndarray, depth: np.ndarray, colors: np.ndarray, camera: Camera
     return out
 
 
-def _camera_light(camera: Camera) -> np.ndarray:
-    """The light direction in camera coordinates (unit vector towards the light)."""
-    pose = camera.pose()
-    right, back = pose[:3, 0].copy(), pose[:3, 2].copy()
-    right[1] = back[1] = 0.0
-    right /= max(np.linalg.norm(right), 1e-9)
-    back /= max(np.linalg.norm(back), 1e-9)
-    world = LIGHT_UP * np.array([0.0, 1.0, 0.0]) + LIGHT_RIGHT * right + LIGHT_BACK * back
-    world /= np.linalg.norm(world)
-    return (pose[:3, :3].T @ world).astype(np.float32)
+def camera_light(camera: Camera) -> tuple[float, float, float]:
+    """The unit light direction in camera coordinates (x right, y up, z towards the eye).
+
+    The light is fixed relative to the camera's yaw, so every view gets the same look; in camera
+    coordinates it then depends on the elevation only.
+    """
+    el = np.radians(camera.elevation)
+    lx = LIGHT_RIGHT
+    ly = LIGHT_UP * np.cos(el) - LIGHT_BACK * np.sin(el)
+    lz = LIGHT_UP * np.sin(el) + LIGHT_BACK * np.cos(el)
+    norm = float(np.sqrt(lx * lx + ly * ly + lz * lz))
+    return lx / norm, float(ly) / norm, float(lz) / norm
 
 
 _LEVELS = 256  # shading levels per item colour in the lookup table; one more for the line
@@ -168,6 +170,6 @@ def _compose(ids: np.ndarray, ndl: np.ndarray, edge: np.ndarray, colors: np.ndar
     np.clip(ndl, 0.0, 1.0, out=ndl)
     ndl *= _LEVELS - 1
     index = ndl.astype(np.int32)  # truncation: a level in [0, _LEVELS - 1]
-    index[edge] = _LEVELS
+    np.maximum(index, edge * np.int32(_LEVELS), out=index)  # level _LEVELS is the line colour
     index += ids * np.int32(_LEVELS + 1) + np.int32(_LEVELS + 1)
     return np.take(table, index, axis=0)

@@ -62,10 +62,14 @@ class Manifest:
 
     @classmethod
     def from_dict(cls, d: dict) -> Manifest:
-        return cls(config=d["config"], seed=int(d["seed"]), shards_total=int(d["shards_total"]),
-                   shards=[ShardEntry(**s) for s in d["shards"]],
-                   schema_version=int(d["schema_version"]),
-                   legoeca_version=str(d.get("legoeca_version", "unknown")))
+        return cls(
+            config=d["config"],
+            seed=int(d["seed"]),
+            shards_total=int(d["shards_total"]),
+            shards=[ShardEntry(**s) for s in d["shards"]],
+            schema_version=int(d["schema_version"]),
+            legoeca_version=str(d.get("legoeca_version", "unknown")),
+        )
 
     def write(self, folder: Path) -> None:
         """Write `manifest.json` atomically (temporary file, then rename)."""

@@ -102,16 +102,29 @@ def shard_examples(path: Path, split: str | None = None) -> Iterator[Example]:
     source = _Source(Path(path))
     with h5py.File(path, "r") as f:
         if int(f.attrs.get("schema_version", -1)) != SCHEMA_VERSION:
-            raise UserError(f"{path}: schema version {f.attrs.get('schema_version')} is not "
-                            f"{SCHEMA_VERSION}")
+            raise UserError(
+                f"{path}: schema version {f.attrs.get('schema_version')} is not {SCHEMA_VERSION}"
+            )
         if "step" not in f["examples"]:
             return
         source.file = f
         m, e, p = f["manuals"], f["examples"], f["example_parts"]
         m_index, m_seed, m_split = m["index"][:], m["seed"][:], _strings(m["split"])
-        cols = {k: e[k][:] for k in ("manual_row", "step_row", "step", "example", "copy",
-                                    "noise_sigma", "noise_mean", "all_correct", "part_start",
-                                    "n_parts")}
+        cols = {
+            k: e[k][:]
+            for k in (
+                "manual_row",
+                "step_row",
+                "step",
+                "example",
+                "copy",
+                "noise_sigma",
+                "noise_mean",
+                "all_correct",
+                "part_start",
+                "n_parts",
+            )
+        }
         models = _strings(e["noise_model"])
         pid, kind = _strings(p["part_id"]), _strings(p["kind"])
         color, status, truth = p["color"][:], p["status"][:], p["truth_index"][:]
@@ -124,20 +137,42 @@ def shard_examples(path: Path, split: str | None = None) -> Iterator[Example]:
             a = int(cols["part_start"][row])
             b = a + int(cols["n_parts"][row])
             yield Example(
-                manual_index=int(m_index[mr]), manual_seed=int(m_seed[mr]), split=m_split[mr],
-                step=int(cols["step"][row]), example=int(cols["example"][row]),
+                manual_index=int(m_index[mr]),
+                manual_seed=int(m_seed[mr]),
+                split=m_split[mr],
+                step=int(cols["step"][row]),
+                example=int(cols["example"][row]),
                 copy=int(cols["copy"][row]),
-                noise={"model": models[row], "sigma": float(cols["noise_sigma"][row]),
-                       "mean": float(cols["noise_mean"][row])},
-                part_ids=tuple(pid[a:b]), part_kinds=tuple(kind[a:b]),
+                noise={
+                    "model": models[row],
+                    "sigma": float(cols["noise_sigma"][row]),
+                    "mean": float(cols["noise_mean"][row]),
+                },
+                part_ids=tuple(pid[a:b]),
+                part_kinds=tuple(kind[a:b]),
                 colors=tuple(int(c) for c in color[a:b]),
                 predicted=tuple(pose_from_row(r) for r in pred[a:b]),
                 correct=tuple(pose_from_row(r) for r in corr[a:b]),
                 statuses=tuple(STATUSES[int(s)] for s in status[a:b]),
                 truth_index=tuple(int(t) for t in truth[a:b]),
-                all_correct=bool(cols["all_correct"][row]), shard=name, row=row,
-                _source=source, _step_row=int(cols["step_row"][row]), _part_rows=(a, b))
+                all_correct=bool(cols["all_correct"][row]),
+                shard=name,
+                row=row,
+                _source=source,
+                _step_row=int(cols["step_row"][row]),
+                _part_rows=(a, b),
+            )
         source.file = None
+
+
+def shard_manual_entries(path: Path, split: str | None = None) -> Iterator[ManualEntry]:
+    """The manuals of one shard file with their index, seed and split, in stored order."""
+    with h5py.File(path, "r") as f:
+        m = f["manuals"]
+        splits, texts = _strings(m["split"]), _strings(m["json"])
+        for i, (index, seed) in enumerate(zip(m["index"][:], m["seed"][:], strict=True)):
+            if split is None or splits[i] == split:
+                yield ManualEntry(int(index), int(seed), splits[i], Manual.from_json(texts[i]))
 
 
 class DatasetReader:
@@ -155,13 +190,7 @@ class DatasetReader:
         """Every stored manual with its index, seed and split (optionally one split only)."""
         _check_split(split)
         for path in self.shard_paths:
-            with h5py.File(path, "r") as f:
-                m = f["manuals"]
-                splits, texts = _strings(m["split"]), _strings(m["json"])
-                for i, (index, seed) in enumerate(zip(m["index"][:], m["seed"][:], strict=True)):
-                    if split is None or splits[i] == split:
-                        yield ManualEntry(int(index), int(seed), splits[i],
-                                          Manual.from_json(texts[i]))
+            yield from shard_manual_entries(path, split)
 
     def manuals(self, split: str | None = None) -> Iterator[Manual]:
         """The stored manuals (optionally of one split), rebuilt from their JSON."""

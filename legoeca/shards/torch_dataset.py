@@ -38,10 +38,14 @@ class LegoEcaDataset(Dataset):
         for i, path in enumerate(self.paths):
             with h5py.File(path, "r") as f:
                 manual_row = f["examples"]["manual_row"][:]
-                splits = np.array([s.decode() if isinstance(s, bytes) else s
-                                   for s in f["manuals"]["split"][:]])
-                keep = np.arange(len(manual_row)) if split is None else np.flatnonzero(
-                    splits[manual_row] == split)
+                splits = np.array(
+                    [s.decode() if isinstance(s, bytes) else s for s in f["manuals"]["split"][:]]
+                )
+                keep = (
+                    np.arange(len(manual_row))
+                    if split is None
+                    else np.flatnonzero(splits[manual_row] == split)
+                )
                 rows.append(np.stack([np.full(len(keep), i), keep], axis=1))
         self.index = np.concatenate(rows) if rows else np.zeros((0, 2), np.int64)
         self._files: dict[int, h5py.File] = {}
@@ -83,9 +87,9 @@ class LegoEcaDataset(Dataset):
         }
         if self.voxels:
             item["occupancy_before"] = torch.from_numpy(
-                unpack_occupancy(steps["occupancy_before"][step_row]))
-            item["occupancy_after"] = torch.from_numpy(
-                unpack_occupancy(ex["occupancy_after"][row]))
+                unpack_occupancy(steps["occupancy_before"][step_row])
+            )
+            item["occupancy_after"] = torch.from_numpy(unpack_occupancy(ex["occupancy_after"][row]))
         return item
 
 

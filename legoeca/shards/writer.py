@@ -26,28 +26,68 @@ from .schema import (
 
 LIBVER = ("v110", "v110")
 STR = h5py.string_dtype("utf-8")
-ROWS_PER_CHUNK = 512
+# rows per chunk of the small columns, sized to a 16-manual shard's tables
+ROWS_PER_CHUNK = {
+    "manuals": 16,
+    "steps": 128,
+    "step_parts": 256,
+    "examples": 512,
+    "example_parts": 1024,
+}
 
 # table -> column -> (dtype, compressed per row); row shapes come from the first rows written.
 TABLES: dict[str, dict[str, tuple[object, bool]]] = {
-    "manuals": {"index": ("i8", False), "seed": ("i8", False), "split": (STR, False),
-                "json": (STR, False), "step_start": ("i8", False), "n_steps": ("i4", False)},
-    "steps": {"manual_row": ("i4", False), "step": ("i4", False), "part_start": ("i8", False),
-              "n_parts": ("i4", False), "example_start": ("i8", False),
-              "n_examples": ("i4", False), "image": ("u1", True),
-              "occupancy_before": ("u1", True)},
-    "step_parts": {"step_row": ("i8", False), "part_id": (STR, False), "kind": (STR, False),
-                   "pose": ("f4", False), "color": ("i4", False)},
-    "examples": {"manual_row": ("i4", False), "step_row": ("i8", False), "step": ("i4", False),
-                 "example": ("i4", False), "copy": ("i4", False), "noise_model": (STR, False),
-                 "noise_sigma": ("f8", False), "noise_mean": ("f8", False),
-                 "all_correct": ("u1", False), "part_start": ("i8", False),
-                 "n_parts": ("i4", False), "render": ("u1", True),
-                 "occupancy_after": ("u1", True)},
-    "example_parts": {"example_row": ("i8", False), "truth_index": ("i4", False),
-                      "part_id": (STR, False), "kind": (STR, False), "color": ("i4", False),
-                      "predicted": ("f4", False), "correct": ("f4", False),
-                      "status": ("i1", False), "image": ("u1", True)},
+    "manuals": {
+        "index": ("i8", False),
+        "seed": ("i8", False),
+        "split": (STR, False),
+        "json": (STR, False),
+        "step_start": ("i8", False),
+        "n_steps": ("i4", False),
+    },
+    "steps": {
+        "manual_row": ("i4", False),
+        "step": ("i4", False),
+        "part_start": ("i8", False),
+        "n_parts": ("i4", False),
+        "example_start": ("i8", False),
+        "n_examples": ("i4", False),
+        "image": ("u1", True),
+        "occupancy_before": ("u1", True),
+    },
+    "step_parts": {
+        "step_row": ("i8", False),
+        "part_id": (STR, False),
+        "kind": (STR, False),
+        "pose": ("f4", False),
+        "color": ("i4", False),
+    },
+    "examples": {
+        "manual_row": ("i4", False),
+        "step_row": ("i8", False),
+        "step": ("i4", False),
+        "example": ("i4", False),
+        "copy": ("i4", False),
+        "noise_model": (STR, False),
+        "noise_sigma": ("f8", False),
+        "noise_mean": ("f8", False),
+        "all_correct": ("u1", False),
+        "part_start": ("i8", False),
+        "n_parts": ("i4", False),
+        "render": ("u1", True),
+        "occupancy_after": ("u1", True),
+    },
+    "example_parts": {
+        "example_row": ("i8", False),
+        "truth_index": ("i4", False),
+        "part_id": (STR, False),
+        "kind": (STR, False),
+        "color": ("i4", False),
+        "predicted": ("f4", False),
+        "correct": ("f4", False),
+        "status": ("i1", False),
+        "image": ("u1", True),
+    },
 }
 
 
@@ -103,17 +143,24 @@ class ShardWriter:
             data = np.array(values, dtype=object) if dtype is STR else np.asarray(values, dtype)
             if name not in group:
                 row_shape = data.shape[1:]
-                chunks = (1, *row_shape) if compressed else (ROWS_PER_CHUNK, *row_shape)
+                chunks = (1, *row_shape) if compressed else (ROWS_PER_CHUNK[table], *row_shape)
                 group.create_dataset(
-                    name, shape=(0, *row_shape), maxshape=(None, *row_shape), dtype=dtype,
-                    chunks=chunks, compression="gzip" if compressed else None,
-                    compression_opts=GZIP_LEVEL if compressed else None, track_times=False)
+                    name,
+                    shape=(0, *row_shape),
+                    maxshape=(None, *row_shape),
+                    dtype=dtype,
+                    chunks=chunks,
+                    compression="gzip" if compressed else None,
+                    compression_opts=GZIP_LEVEL if compressed else None,
+                    track_times=False,
+                )
             ds = group[name]
             if ds.shape[1:] != data.shape[1:]:
-                raise ValueError(f"{table}.{name}: row shape {data.shape[1:]} differs from "
-                                 f"{ds.shape[1:]}")
+                raise ValueError(
+                    f"{table}.{name}: row shape {data.shape[1:]} differs from {ds.shape[1:]}"
+                )
             ds.resize(start + n, axis=0)
-            ds[start:start + n] = data
+            ds[start : start + n] = data
         self.rows[table] = start + n
 
     def add_manual(self, rec: ManualRecord) -> None:
@@ -124,9 +171,14 @@ class ShardWriter:
         part_row = self.rows["step_parts"]
         ex_row = self.rows["examples"]
         ex_part_row = self.rows["example_parts"]
-        t["manuals"].update(index=[rec.index], seed=[rec.seed], split=[rec.split],
-                            json=[rec.manual_json], step_start=[step_row],
-                            n_steps=[len(rec.steps)])
+        t["manuals"].update(
+            index=[rec.index],
+            seed=[rec.seed],
+            split=[rec.split],
+            json=[rec.manual_json],
+            step_start=[step_row],
+            n_steps=[len(rec.steps)],
+        )
         for s in rec.steps:
             st = t["steps"]
             st["manual_row"].append(manual_row)
@@ -189,8 +241,9 @@ class ShardWriter:
             os.fsync(f.fileno())
         digest = sha256_file(self.tmp)
         os.replace(self.tmp, self.path)
-        return ShardInfo(self.path.name, self.rows["manuals"], self.rows["steps"],
-                         self.rows["examples"], digest)
+        return ShardInfo(
+            self.path.name, self.rows["manuals"], self.rows["steps"], self.rows["examples"], digest
+        )
 
     def abort(self) -> None:
         """Drop the unfinished file."""

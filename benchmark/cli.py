@@ -1,0 +1,316 @@
+"""`legoeca-bench …`: score a corrector on setwise sequential assembly (run, list, score).
+
+Each command is a thin wrapper over :mod:`benchmark.protocol`, :mod:`benchmark.metrics` and
+:mod:`benchmark.report`. User mistakes print one line ``Error: …`` and exit with status 2.
+"""
+
+from __future__ import annotations
+
+import functools
+import sys
+from pathlib import Path
+
+import click
+
+from benchmark.errors import BenchError
+from legoeca.errors import UserError
+
+
+def user_errors(fn):
+    """Turn a BenchError/UserError (or a bad file) into one line on stderr and exit code 2."""
+
+    @functools.wraps(fn)
+    def wrapper(*args, **kwargs):
+        try:
+            return fn(*args, **kwargs)
+        except (
+            BenchError,
+            UserError,
+            FileNotFoundError,
+            PermissionError,
+            IsADirectoryError,
+        ) as exc:
+            click.echo(f"Error: {exc}", err=True)
+            sys.exit(2)
+
+    return wrapper
+
+
+@click.group(context_settings={"help_option_names": ["-h", "--help"]})
+def main() -> None:
+    """legoeca-bench: score assembly error correctors on setwise sequential assembly."""
+
+
+@main.command("list")
+def list_cmd() -> None:
+    """Show the known correctors, one line each."""
+    from benchmark.registry import describe
+
+    rows = describe()
+    width = max(len(name) for name, _ in rows)
+    for name, summary in rows:
+        click.echo(f"{name:<{width}}  {summary}")
+    click.echo(f"{'module:attr':<{width}}  any importable factory(env) or corrector instance")
+
+
+@main.command()
+@click.argument("model")
+@click.option(
+    "--data",
+    type=click.Path(file_okay=False, path_type=Path),
+    default=None,
+    help="Dataset folder written by `legoeca generate` (test manuals from it).",
+)
+@click.option("--split", default="test", show_default=True, help="Split of --data to use.")
+@click.option(
+    "--limit", type=click.IntRange(1), default=None, help="Use only the first N manuals of --data."
+)
+@click.option(
+    "--manuals",
+    "n_manuals",
+    type=click.IntRange(1),
+    default=None,
+    help="Generate N test manuals on the fly (default 150 without --data).",
+)
+@click.option(
+    "--seed",
+    type=click.IntRange(0),
+    default=0,
+    show_default=True,
+    help="Run seed: noise, random draws, CD sampling and the generated manuals.",
+)
+@click.option(
+    "--min-steps",
+    type=click.IntRange(1),
+    default=None,
+    help="Generated manuals: at least this many steps (default: the generator's).",
+)
+@click.option(
+    "--max-steps",
+    type=click.IntRange(1),
+    default=None,
+    help="Generated manuals: at most this many steps (default: the generator's).",
+)
+@click.option(
+    "--assembler",
+    default="default",
+    show_default=True,
+    help="Assembler: `default` or module:attr (a factory taking renderer=).",
+)
+@click.option(
+    "--noise",
+    default="gaussian",
+    show_default=True,
+    help="Noise of the assembler's manual image, e.g. gaussian:sigma=10-80.",
+)
+@click.option(
+    "--corrector-view",
+    type=click.Choice(["clean", "noisy"]),
+    default="clean",
+    show_default=True,
+    help="Manual image the corrector sees.",
+)
+@click.option(
+    "--out",
+    type=click.Path(file_okay=False, path_type=Path),
+    default=None,
+    help="Output folder (default: bench-out/MODEL).",
+)
+@click.option(
+    "--workers",
+    type=click.IntRange(1),
+    default=1,
+    show_default=True,
+    help="Parallel processes (results do not depend on it).",
+)
+@click.option(
+    "--points-per-part",
+    type=click.IntRange(1),
+    default=10_000,
+    show_default=True,
+    help="Surface points per part for the Chamfer distance.",
+)
+@click.option(
+    "--image-size",
+    type=click.IntRange(16, 4096),
+    default=512,
+    show_default=True,
+    help="Manual image width and height in pixels.",
+)
+@click.option(
+    "--pictures",
+    type=click.IntRange(0),
+    default=4,
+    show_default=True,
+    help="How many figure-9-style step pictures to draw.",
+)
+@click.option(
+    "--progress/--no-progress", default=True, show_default=True, help="Show a progress bar."
+)
+@user_errors
+def run(
+    model: str,
+    data: Path | None,
+    split: str,
+    limit: int | None,
+    n_manuals: int | None,
+    seed: int,
+    min_steps: int | None,
+    max_steps: int | None,
+    assembler: str,
+    noise: str,
+    corrector_view: str,
+    out: Path | None,
+    workers: int,
+    points_per_part: int,
+    image_size: int,
+    pictures: int,
+    progress: bool,
+) -> None:
+    """Run corrector MODEL (a name from `list`, or module:attr) on the test manuals."""
+    from benchmark.protocol import BenchConfig, dataset_manuals, generated_manuals, run_benchmark
+    from benchmark.registry import find_corrector
+    from legoeca.manual import ManualConfig
+
+    find_corrector(model)  # an unknown name fails here, before any work
+    if data is not None and n_manuals is not None:
+        raise BenchError("give either --data DIR or --manuals N, not both")
+    config = BenchConfig(
+        corrector=model,
+        assembler=assembler,
+        noise=noise,
+        corrector_view=corrector_view,
+        image_size=image_size,
+        points_per_part=points_per_part,
+        seed=seed,
+        workers=workers,
+    )
+    if data is not None:
+        if min_steps is not None or max_steps is not None:
+            raise BenchError("--min-steps/--max-steps apply to generated manuals only")
+        manuals = dataset_manuals(str(data), split, limit)
+        source = {"data": str(data), "split": split, "limit": limit}
+    else:
+        n = 150 if n_manuals is None else n_manuals
+        base = ManualConfig()
+        lo = base.min_steps if min_steps is None else min_steps
+        hi = max(base.max_steps, lo) if max_steps is None else max_steps
+        try:
+            mcfg = ManualConfig(min_steps=lo, max_steps=hi)
+        except ValueError as exc:
+            raise BenchError(f"--min-steps/--max-steps: {exc}") from None
+        manuals = generated_manuals(n, seed, mcfg)
+        source = {
+            "generated": n,
+            "manual_seed_from": manuals[0].seed,
+            "manual_config": {"min_steps": lo, "max_steps": hi},
+        }
+    out = out if out is not None else Path("bench-out") / model.replace(":", "_")
+    results = run_benchmark(manuals, config, progress=progress)
+    click.echo(write_run_outputs(out, results, manuals, config, source, pictures))
+
+
+@main.command()
+@click.argument("per_part", type=click.Path(dir_okay=False, path_type=Path))
+@user_errors
+def score(per_part: Path) -> None:
+    """Recompute every metric except CD from a per_part.csv and print the table."""
+    from benchmark.metrics import read_per_part, score_setwise
+    from benchmark.report import format_table
+
+    df = read_per_part(per_part)
+    try:
+        metrics = score_setwise(df)
+    except ValueError as exc:
+        raise BenchError(f"{per_part}: {exc}") from None
+    name = _corrector_name(per_part.parent / "results.json")
+    click.echo(format_table(metrics, table_title(name, df), name))
+
+
+def _corrector_name(results_json: Path) -> str:
+    """The corrector named in a results.json beside the CSV, else a generic label."""
+    import json
+
+    try:
+        return str(json.loads(results_json.read_text())["config"]["corrector"])
+    except (OSError, ValueError, KeyError, TypeError):
+        return "corrector"
+
+
+def table_title(name: str, df) -> str:
+    """The title line of the Table 1 printout (the same online and offline)."""
+    return (
+        f"legoeca-bench: {name} on {df['manual'].nunique()} manuals, "
+        f"{df.groupby(['manual', 'step']).ngroups} steps, {len(df)} parts"
+    )
+
+
+def write_run_outputs(
+    out: Path, results: list, manuals: list, config, source: dict, pictures: int
+) -> str:
+    """Write results.json, per_part.csv, per_manual.csv, confusion.png and the step pictures
+    into `out`; return the text to print (the Table 1 table and where things went)."""
+    from benchmark.metrics import METRICS_VERSION, confusion
+    from benchmark.protocol import manual_id, run_metrics, with_image_size
+    from benchmark.report import (
+        collect_versions,
+        format_table,
+        git_describe,
+        per_manual_table,
+        plot_confusion,
+        write_results_json,
+    )
+
+    out.mkdir(parents=True, exist_ok=True)
+    df, metrics = run_metrics(results)
+    gt_used = any(r.ground_truth_used for r in results)
+    cfg = {
+        **config.to_dict(),
+        "source": source,
+        "ground_truth_used": gt_used,
+        "manuals": len(results),
+        "steps": int(df.groupby(["manual", "step"]).ngroups),
+        "parts": len(df),
+        "cd_averaging": "mean over manuals",
+        "assembler_row": "assembler-alone setwise chain (nobody corrects)",
+    }
+    write_results_json(
+        out / "results.json",
+        metrics,
+        cfg,
+        config.seed,
+        collect_versions(),
+        git_describe(),
+        METRICS_VERSION,
+    )
+    df.to_csv(out / "per_part.csv", index=False)
+    per_manual = per_manual_table(df.assign(asm_correct=df["alone_correct"]))
+    by_id = {r.manual: r for r in results}
+    per_manual["asm_cd"] = [by_id[m].cd["assembler"] for m in per_manual["manual"]]
+    per_manual["cor_cd"] = [by_id[m].cd["corrected"] for m in per_manual["manual"]]
+    per_manual["cpu_seconds"] = [by_id[m].cpu_seconds for m in per_manual["manual"]]
+    per_manual.to_csv(out / "per_manual.csv", index=False, float_format="%.6f")
+    plot_confusion(
+        confusion(df),
+        out / "confusion.png",
+        f"Status confusion: {config.corrector} on {len(results)} manuals",
+    )
+    drawn = []
+    if pictures:
+        from benchmark.pictures import draw_pictures
+        from legoeca.render.renderer import Renderer
+
+        sized = {manual_id(m): with_image_size(m, config.image_size) for m in manuals}
+        with Renderer(config.image_size, config.image_size) as renderer:
+            drawn = draw_pictures(df, sized, renderer, out / "pictures", pictures)
+    lines = [format_table(metrics, table_title(config.corrector, df), config.corrector)]
+    if gt_used:
+        lines.append(
+            "NOTE: this corrector read the ground truth (oracle channel): an upper "
+            "bound, not a result."
+        )
+    lines.append(
+        f"wrote {out}/results.json, per_part.csv, per_manual.csv, confusion.png"
+        + (f" and {len(drawn)} pictures in {out}/pictures" if drawn else "")
+    )
+    return "\n".join(lines)

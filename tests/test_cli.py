@@ -1,0 +1,43 @@
+"""`legoeca` commands of the foundation: render-manual, doctor, and clean user errors."""
+
+import json
+
+import numpy as np
+from click.testing import CliRunner
+from PIL import Image
+
+from legoeca.cli import main
+
+
+def test_render_manual_writes_every_step(tmp_path):
+    out = tmp_path / "m"
+    result = CliRunner().invoke(
+        main, ["render-manual", "--seed", "2", "--out", str(out), "--size", "128"]
+    )
+    assert result.exit_code == 0, result.output
+    manual = json.loads((out / "manual.json").read_text())
+    images = sorted(out.glob("step_*.png"))
+    assert len(images) == len(manual["steps"])
+    first, last = (np.asarray(Image.open(p)) for p in (images[0], images[-1]))
+    assert first.shape == (128, 128, 3)
+    # not blank, and the model grows
+    assert (first < 250).any(axis=-1).sum() > 100
+    assert (last < 250).any(axis=-1).sum() > (first < 250).any(axis=-1).sum()
+
+
+def test_unwritable_output_is_one_line_error(tmp_path):
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    result = CliRunner().invoke(
+        main, ["render-manual", "--out", str(blocker / "sub"), "--size", "64"]
+    )
+    assert result.exit_code == 2
+    assert result.output.startswith("Error: ") and result.output.count("\n") == 1
+    assert "Traceback" not in result.output
+
+
+def test_doctor_reports_backends():
+    result = CliRunner().invoke(main, ["doctor"])
+    assert result.exit_code == 0, result.output
+    text = result.output.lower()
+    assert "python" in text and "osmesa" in text and "egl" in text

@@ -1,0 +1,275 @@
+"""Offscreen renderer: images, exact masks, agreement with Camera.project, backend choice."""
+
+from __future__ import annotations
+
+import gc
+import os
+import subprocess
+import sys
+import textwrap
+
+import numpy as np
+import pytest
+import trimesh
+
+from legoeca.camera import Camera
+from legoeca.render import Renderer, RenderItem
+from legoeca.render.backend import Probe
+
+RED, GREEN, BLUE, GREY = (0.8, 0.1, 0.1), (0.1, 0.7, 0.2), (0.1, 0.2, 0.8), (0.6, 0.6, 0.6)
+
+
+def brick(size: tuple[float, float, float] = (40.0, 24.0, 20.0)) -> trimesh.Trimesh:
+    """A box in LDU with its origin at the bottom centre (LDraw part convention)."""
+    mesh = trimesh.creation.box(size)
+    mesh.apply_translation((0.0, size[1] / 2, 0.0))
+    return mesh
+
+
+def pose(x: float = 0.0, y: float = 0.0, z: float = 0.0, yaw: float = 0.0) -> np.ndarray:
+    """4x4 LDU transform: yaw (degrees) about +y, then translation."""
+    c, s = np.cos(np.radians(yaw)), np.sin(np.radians(yaw))
+    m = np.eye(4)
+    m[:3, :3] = [[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]]
+    m[:3, 3] = (x, y, z)
+    return m
+
+
+def fit(items: list[RenderItem], width: int = 512, height: int = 512) -> Camera:
+    """Camera framing the items' world bounding box."""
+    pts = np.concatenate([trimesh.transform_points(it.mesh.vertices, it.transform) for it in items])
+    return Camera.fit(pts.min(axis=0), pts.max(axis=0), width=width, height=height)
+
+
+def corners(item: RenderItem) -> np.ndarray:
+    """World coordinates of the 8 corners of a box item."""
+    return trimesh.transform_points(trimesh.bounds.corners(item.mesh.bounds), item.transform)
+
+
+@pytest.fixture(scope="module")
+def renderer():
+    with Renderer(512, 512) as r:
+        yield r
+
+
+@pytest.fixture(scope="module")
+def scene() -> tuple[list[RenderItem], Camera]:
+    mesh = brick()
+    items = [
+        RenderItem(mesh, pose(0, 0, 0), RED),
+        RenderItem(mesh, pose(60, 0, 0, yaw=90), GREEN),
+        RenderItem(brick((20, 8, 20)), pose(-50, 0, 40), BLUE),
+    ]
+    return items, fit(items)
+
+
+def test_image_not_blank_and_every_item_in_its_mask(renderer, scene):
+    items, cam = scene
+    res = renderer.render(items, cam)
+    assert res.color.shape == (512, 512, 3) and res.color.dtype == np.uint8
+    assert res.masks.dtype == np.int16 and res.depth.dtype == np.float32
+    assert (res.color < 250).any(axis=2).mean() > 0.02
+    assert (res.color[res.masks < 0] == 255).all()  # white background
+    assert (res.depth[res.masks < 0] == 0).all() and (res.depth[res.masks >= 0] > 0).all()
+    for i, item in enumerate(items):
+        region = res.color[res.masks == i].astype(float)
+        assert len(region) > 200
+        assert np.argmax(region.mean(axis=0)) == int(np.argmax(item.color))
+
+
+def test_masks_exact_under_occlusion(renderer):
+    mesh = brick()
+    items = [  # three boxes overlapping on screen at different depths
+        RenderItem(mesh, pose(0, 0, 0), RED),
+        RenderItem(mesh, pose(-25, 10, -15), GREEN),
+        RenderItem(mesh, pose(15, 20, 10, yaw=90), BLUE),
+    ]
+    cam = fit(items)
+    res = renderer.render(items, cam)
+    alone = np.stack([renderer.render_part(it, cam, color=False, depth=True).depth for it in items])
+    alone[alone == 0] = 1e9  # not covered
+    nearest = np.argmin(alone, axis=0)
+    ranked = np.sort(alone, axis=0)
+    covered = ranked[0] < 1e9
+    clear = covered & (ranked[1] - ranked[0] > 1e-2)  # skip exact ties (touching faces)
+    np.testing.assert_array_equal(res.masks >= 0, covered)
+    np.testing.assert_array_equal(res.masks[clear], nearest[clear])
+    assert len(np.unique(nearest[clear])) == 3  # every box is partly visible and partly hidden
+    np.testing.assert_allclose(res.depth[covered], ranked[0][covered], atol=1e-2)
+
+
+@pytest.mark.parametrize("size", [(512, 512), (320, 240)])
+def test_camera_project_agrees_with_silhouette(renderer, size):
+    item = RenderItem(brick(), pose(30, 8, -20, yaw=90), GREY)
+    cam = fit([item], *size)
+    r = renderer if size == (512, 512) else Renderer(*size)
+    res = r.render([item], cam, color=False)
+    uv, depth = cam.project(corners(item))
+    rows, cols = np.nonzero(res.masks == 0)
+    # Pixel (c, r) is drawn when its centre (c + 0.5, r + 0.5) is inside the silhouette.
+    assert abs(cols.min() + 0.5 - uv[:, 0].min()) <= 1.0
+    assert abs(cols.max() + 0.5 - uv[:, 0].max()) <= 1.0
+    assert abs(rows.min() + 0.5 - uv[:, 1].min()) <= 1.0
+    assert abs(rows.max() + 0.5 - uv[:, 1].max()) <= 1.0
+    for k in (np.argmin(uv[:, 0]), np.argmax(uv[:, 0]), np.argmin(uv[:, 1]), np.argmax(uv[:, 1])):
+        # the silhouette's extreme corner lies within ~1 px of the projected corner
+        d = np.hypot(cols + 0.5 - uv[k, 0], rows + 0.5 - uv[k, 1])
+        assert d.min() <= 1.5
+    # Depth: the visible top face's centre, where Camera.project says.
+    top = trimesh.transform_points([[0.0, 24.0, 0.0]], item.transform)
+    (c, rr), d = cam.project(top)[0][0], cam.project(top)[1][0]
+    assert abs(res.depth[int(rr), int(c)] - d) < 0.05
+    assert abs(depth.min() - res.depth[res.depth > 0].min()) < 1.0
+    if r is not renderer:
+        r.close()
+
+
+def test_deterministic(renderer, scene):
+    items, cam = scene
+    first = renderer.render(items, cam)
+    renderer.render(items[:1], cam)  # other work in between must not leak into the next frame
+    second = renderer.render(items, cam)
+    for name in ("color", "depth", "masks"):
+        assert getattr(first, name).tobytes() == getattr(second, name).tobytes(), name
+
+
+def test_box_faces_are_shaded_apart(renderer):
+    item = RenderItem(brick((40, 40, 40)), pose(), GREY)
+    cam = fit([item])
+    img = renderer.render([item], cam).color.astype(float).sum(axis=2)
+    # The camera (azimuth 225) sees the top and the -x and -z faces: sample their centres.
+    centres = np.array([[0.0, 40.0, 0.0], [-20.0, 20.0, 0.0], [0.0, 20.0, -20.0]])
+    top, left, right = (img[int(r), int(c)] for c, r in cam.project(centres)[0])
+    assert top > left and top > right and abs(left - right) > 10
+
+
+def test_render_part_crop(renderer, scene):
+    items, cam = scene
+    part = renderer.render_part(items[2], cam, crop=64, masks=True, depth=True)
+    assert part.color.shape == (64, 64, 3) and part.masks.shape == (64, 64)
+    assert part.depth.shape == (64, 64)
+    rows, cols = np.nonzero(part.masks == 0)
+    assert max(np.ptp(rows), np.ptp(cols)) >= 0.75 * 64  # tight around the part
+    assert (part.masks >= 0).sum() > 0.3 * 64 * 64
+    full = renderer.render_part(items[2], cam)
+    assert full.color.shape == (512, 512, 3) and full.masks is None and full.depth is None
+
+
+def test_only_requested_outputs(renderer, scene):
+    items, cam = scene
+    res = renderer.render(items, cam, color=False, masks=True, depth=False)
+    assert res.color is None and res.depth is None and res.masks is not None
+    depth_only = renderer.render(items, cam, color=False, masks=False, depth=True)
+    assert depth_only.color is None and depth_only.masks is None
+    np.testing.assert_array_equal(depth_only.depth, renderer.render(items, cam).depth)
+    with pytest.raises(ValueError):
+        renderer.render(items, fit(items, 256, 256))
+
+
+def test_meshes_uploaded_once_and_released(renderer):
+    mesh = brick((20, 24, 20))
+    items = [RenderItem(mesh, pose(40 * k, 0, 0), RED) for k in range(4)]
+    cam = fit(items)
+    before = len(renderer._uploaded)
+    renderer.render(items, cam)
+    renderer.render(items[:2], cam)
+    entry = renderer._uploaded[id(mesh)]
+    assert len(renderer._uploaded) == before + 1 and len(entry.nodes) == 4
+    del items, mesh, entry
+    gc.collect()
+    renderer.render([], cam)
+    assert len(renderer._uploaded) == before
+
+
+def test_renders_in_loky_workers(renderer):
+    from joblib import Parallel, delayed
+
+    def job(k: int) -> tuple[str, int]:
+        # Fresh interpreter: the backend comes from PYOPENGL_PLATFORM, inherited from us.
+        from legoeca.render import Renderer as WorkerRenderer
+
+        item = RenderItem(brick(), pose(yaw=90 * k), RED)
+        with WorkerRenderer(64, 64) as r:
+            return r.backend, int((r.render([item], fit([item], 64, 64)).masks == 0).sum())
+
+    results = Parallel(n_jobs=2, backend="loky")(delayed(job)(k) for k in range(2))
+    assert [b for b, _ in results] == [renderer.backend] * 2
+    assert all(n > 500 for _, n in results)
+
+
+def _run(code: str, **env: str) -> subprocess.CompletedProcess:
+    """Run Python code in a fresh interpreter with extra environment variables."""
+    full_env = {k: v for k, v in os.environ.items() if k != "PYOPENGL_PLATFORM"} | env
+    return subprocess.run(
+        [sys.executable, "-c", textwrap.dedent(code)],
+        env=full_env,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+
+
+def test_backend_selection_honours_env():
+    code = """
+        import os, sys
+        from legoeca.render.backend import select_backend
+        out = []
+        for name in ("osmesa", "egl"):
+            os.environ["PYOPENGL_PLATFORM"] = name
+            out.append(select_backend(None))
+        out.append(select_backend("osmesa"))  # an explicit choice beats the environment
+        out.append(os.environ["PYOPENGL_PLATFORM"])
+        os.environ["PYOPENGL_PLATFORM"] = "bogus"
+        try:
+            select_backend(None)
+        except ValueError:
+            out.append("rejected")
+        out.append(str("OpenGL" in sys.modules))  # nothing was bound (no probing needed)
+        print(*out)
+    """
+    proc = _run(code)
+    assert proc.stdout.split() == ["osmesa", "egl", "osmesa", "osmesa", "rejected", "False"], (
+        proc.stderr
+    )
+
+
+def test_osmesa_context_lookup_is_stable():
+    """The fix: one shader program however many frames, one PyOpenGL context store."""
+    code = """
+        import numpy as np, trimesh
+        from legoeca.camera import Camera
+        from legoeca.render import Renderer, RenderItem
+        r = Renderer(64, 64, backend="osmesa")
+        import OpenGL.contextdata as cd
+        item = RenderItem(trimesh.creation.box((40, 24, 20)), np.eye(4), (0.5, 0.5, 0.5))
+        cam = Camera.fit(np.array([-20, -12, -10]), np.array([20, 12, 10]), width=64, height=64)
+        for _ in range(5):
+            r.render([item], cam)
+        import OpenGL.platform as p
+        print(len(r._offscreen._renderer._program_cache._program_cache), len(cd.storedPointers),
+              type(p.GetCurrentContext()).__name__)
+    """
+    proc = _run(code)
+    if "OSMesa" in proc.stderr and proc.returncode != 0:
+        pytest.skip("OSMesa not available: " + proc.stderr.strip().splitlines()[-1])
+    assert proc.stdout.split() == ["1", "1", "int"], proc.stderr
+
+
+def test_doctor_report(monkeypatch):
+    from legoeca import doctor
+
+    fake = {
+        "egl": Probe("egl", True, "llvmpipe (LLVM 15) | 4.5 Mesa"),
+        "osmesa": Probe("osmesa", False, "libOSMesa not found"),
+    }
+    monkeypatch.setattr(doctor, "probe_backends", lambda names: fake)
+    monkeypatch.delenv("PYOPENGL_PLATFORM", raising=False)
+    rows = dict(doctor.doctor_report())
+    assert rows["numpy"] == np.__version__ and rows["python"].startswith(sys.version.split()[0])
+    assert (
+        rows["backend egl"].startswith("ok")
+        and "apt-get install libosmesa6" in rows["backend osmesa"]
+    )
+    assert rows["backend used"].startswith("egl")
+    text = doctor.format_doctor(list(rows.items()))
+    assert "torch" in text and len(text.splitlines()) == len(rows)

@@ -34,9 +34,19 @@ lint: install
 test: install lint
 	$(VENV)/bin/pytest
 
+# The main job end to end on a small default: a dataset, its statistics, a benchmark run.
+DEMO_MANUALS ?= 8
+BENCH_MANUALS ?= 3
 demo: install
 	$(VENV)/bin/legoeca doctor
 	$(VENV)/bin/legoeca render-manual --seed 0 --out $(DEMO)/manual-0
+	$(VENV)/bin/legoeca generate --manuals $(DEMO_MANUALS) --out $(DEMO)/data --workers 2
+	$(VENV)/bin/legoeca validate $(DEMO)/data
+	$(VENV)/bin/legoeca stats $(DEMO)/data --out $(DEMO)/stats
+	$(VENV)/bin/legoeca show $(DEMO)/data --example 0 --out $(DEMO)/example-0.png
+	$(VENV)/bin/legoeca-bench run render-compare --manuals $(BENCH_MANUALS) --seed 0 \
+	  --workers 2 --out $(DEMO)/bench
+	@echo "demo outputs in $(DEMO)/"
 
 perf: install
 	@for f in perf/perf_*.py; do echo "== $$f"; $(PY) $$f || exit 1; done

@@ -59,10 +59,15 @@ from legoeca.manual import Manual, ManualConfig, generate_manual
 from legoeca.noise import NoiseConfig, apply_noise
 from legoeca.parts import Catalog, default_catalog
 
-#: Benchmark manuals generated from ``--seed S`` have seeds ``BENCH_SEED_BASE + S * 2**20 + i``;
-#: ``legoeca generate`` draws training manuals from seeds below 2**32, so the sets are disjoint.
-BENCH_SEED_BASE = 2**32
-MAX_BENCH_MANUALS = 2**20
+#: Benchmark manuals generated from ``--seed S`` are drawn, in order, from the seeds
+#: ``BENCH_SEED_BASE + S * MAX_BENCH_SEEDS + i`` whose split under ``legoeca generate``'s
+#: default fractions (:func:`legoeca.generate.split_of`) is ``test``. A dataset generated with
+#: the default fractions puts every such seed in its test split whatever its master seed, so no
+#: benchmark manual can be a training manual (with other fractions the 63-bit seeds of
+#: ``legoeca generate`` make a collision with this range astronomically unlikely, not
+#: impossible).
+BENCH_SEED_BASE = 2**40
+MAX_BENCH_SEEDS = 2**24
 
 CORRECTOR_VIEWS = ("clean", "noisy")
 
@@ -131,12 +136,21 @@ class Tools:
 
 
 def bench_manual_seeds(n: int, seed: int) -> list[int]:
-    """The seeds of the ``n`` on-the-fly test manuals of run seed ``seed`` (see BENCH_SEED_BASE)."""
-    if not 1 <= n <= MAX_BENCH_MANUALS:
-        raise BenchError(f"--manuals must be between 1 and {MAX_BENCH_MANUALS}, got {n}")
+    """The seeds of the ``n`` on-the-fly test manuals of run seed ``seed`` (BENCH_SEED_BASE)."""
+    from legoeca.generate import split_of
+
+    if not 1 <= n <= MAX_BENCH_SEEDS // 20:
+        raise BenchError(f"--manuals must be between 1 and {MAX_BENCH_SEEDS // 20}, got {n}")
     if seed < 0:
         raise BenchError(f"--seed must be non-negative, got {seed}")
-    return [BENCH_SEED_BASE + seed * MAX_BENCH_MANUALS + i for i in range(n)]
+    first = BENCH_SEED_BASE + seed * MAX_BENCH_SEEDS
+    out = []
+    for candidate in range(first, first + MAX_BENCH_SEEDS):
+        if split_of(candidate) == "test":
+            out.append(candidate)
+            if len(out) == n:
+                return out
+    raise BenchError(f"--manuals {n}: not enough test seeds for run seed {seed}")
 
 
 def generated_manuals(n: int, seed: int, config: ManualConfig | None = None) -> list[Manual]:

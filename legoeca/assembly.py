@@ -120,6 +120,7 @@ class Assembly:
         self.catalog = catalog or default_catalog()
         self.placements: list[Placement] = []
         self.grid = np.zeros(GRID_SHAPE, dtype=bool)
+        self._voxels: list[np.ndarray] = []  # in-grid voxels, one array per placement
         self._studs: list[np.ndarray] = []  # world connection points, one array per placement
         self._anti: list[np.ndarray] = []
         self._free: tuple[set, set] | None = None
@@ -139,6 +140,7 @@ class Assembly:
         other.catalog = self.catalog
         other.placements = list(self.placements)
         other.grid = self.grid.copy()
+        other._voxels = list(self._voxels)
         other._studs = list(self._studs)
         other._anti = list(self._anti)
         other._free = None if self._free is None else (set(self._free[0]), set(self._free[1]))
@@ -248,11 +250,18 @@ class Assembly:
         vox = vox[inside]
         self.grid[vox[:, 0], vox[:, 1], vox[:, 2]] = True
         self.placements.append(placement)
+        self._voxels.append(vox)
         self._studs.append(self.part_points(part.studs_at(placement.pose.yaw), placement.pose))
         self._anti.append(self.part_points(part.antistuds_at(placement.pose.yaw), placement.pose))
         self._free = None
 
     # ------------------------------------------------------------------ outputs
+    def occupied_voxels(self) -> np.ndarray:
+        """Grid indices (N, 3) of every occupied voxel (each once: parts never overlap)."""
+        if not self._voxels:
+            return np.zeros((0, 3), dtype=np.int32)
+        return np.concatenate(self._voxels)
+
     def occupancy(self) -> np.ndarray:
         """The 130³ boolean occupancy grid (a copy)."""
         return self.grid.copy()

@@ -116,7 +116,10 @@ class Camera:
         mid = (cmin + cmax) / 2
         pose = probe.pose()
         target = np.asarray(probe.target) + mid[0] * pose[:3, 0] + mid[1] * pose[:3, 1]
-        half = max(float(np.max(cmax - cmin)) / 2 * margin, min_half_extent)
+        # half_extent is the half-width along the image's longer side (see xmag / ymag)
+        long_side = max(width, height)
+        need = (cmax - cmin) / 2 * np.array([long_side / width, long_side / height])
+        half = max(float(np.max(need)) * margin, min_half_extent)
         distance = float(np.linalg.norm(hi - lo)) + 2000.0
         return cls(
             tuple(float(c) for c in target), half, elevation, azimuth, width, height, distance

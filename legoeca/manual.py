@@ -1,8 +1,9 @@
 """Procedural manuals ("Synthetic LEGO"): connected models built step by step, seeded.
 
 A manual is a pure function of (seed, config): same seed, same manual, bit for bit.
-Every step is valid against the shape so far (FACTS §4), and each new part stays visible
-from above so the manual image shows it.
+Every step is valid against the shape so far (FACTS §4), and each new part is at least half
+visible from the manual's camera (and does not hide the step's other parts), so the manual
+image shows it.
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ from .assembly import Assembly, Placement, Pose
 from .camera import Camera
 from .colors import LDRAW_COLORS
 from .parts import Catalog, default_catalog
+from .visibility import view_basis, visible_shares
 
 # Relative frequency of each kind among the parts a step adds (base plates excluded).
 KIND_WEIGHTS = {
@@ -45,6 +47,7 @@ class ManualConfig:
     elevation: float = 30.0
     azimuth: float = 225.0
     tries_per_part: int = 300
+    min_visible: float = 0.5  # share of a new part the manual's camera must see
 
     def __post_init__(self) -> None:
         if not 1 <= self.min_steps <= self.max_steps:
@@ -136,6 +139,7 @@ class _Sampler:
         w = w / np.array([max(counts.get(p.spec.kind, 1), 1) for p in self.pool])
         self.weights = w / w.sum()
         self.colors = sorted(LDRAW_COLORS)
+        self.basis = view_basis(config.elevation, config.azimuth)
 
     def n_steps(self) -> int:
         c = self.cfg
@@ -162,7 +166,9 @@ class _Sampler:
             self.color(),
         )
 
-    def place(self, shape: Assembly, part_id: str, color: int) -> Placement | None:
+    def place(
+        self, shape: Assembly, part_id: str, color: int, step_voxels: list[np.ndarray]
+    ) -> Placement | None:
         """A random valid, visible placement of the part locked on top of the shape."""
         part = self.catalog[part_id]
         free = shape.free_studs()
@@ -185,17 +191,18 @@ class _Sampler:
                 continue
             if pose.y + part.spec.height > self.cfg.max_height:
                 continue
-            if shape.check(part_id, pose) is None and self._clear_above(shape, part, pose):
+            if shape.check(part_id, pose) is None and self._visible(shape, part, pose, step_voxels):
                 return Placement(part_id, pose, color)
         return None
 
-    @staticmethod
-    def _clear_above(shape: Assembly, part, pose: Pose) -> bool:
-        """Nothing of the shape lies above the part's footprint, so the manual image shows it."""
+    def _visible(self, shape: Assembly, part, pose: Pose, step_voxels: list[np.ndarray]) -> bool:
+        """The new part shows in the camera, and does not hide this step's earlier parts."""
         vox = shape.part_voxels(part, pose)
-        top = int(vox[:, 1].max()) + 1
-        cols = np.unique(vox[:, [0, 2]], axis=0)
-        return not shape.grid[cols[:, 0], top:, cols[:, 1]].any()
+        occupied = np.concatenate([shape.occupied_voxels(), vox])
+        shares = visible_shares(occupied, [vox, *step_voxels], self.basis)
+        return shares[0] >= self.cfg.min_visible and all(
+            s >= self.cfg.min_visible / 2 for s in shares[1:]
+        )
 
 
 def generate_manual(
@@ -216,13 +223,15 @@ def generate_manual(
         kinds = [s.part_id() for _ in range(int(s.rng.integers(1, 3)))]
         colors = [s.color() for _ in kinds]
         placed: list[Placement] = []
+        step_voxels: list[np.ndarray] = []
         work = shape.copy()
         for i in range(want):
             j = i % len(kinds) if s.rng.random() < 0.7 else int(s.rng.integers(len(kinds)))
-            p = s.place(work, kinds[j], colors[j])
+            p = s.place(work, kinds[j], colors[j], step_voxels)
             if p is None:
                 continue
             work.add(p, check=False)
+            step_voxels.append(work.part_voxels(catalog[p.part_id], p.pose))
             placed.append(p)
         if not placed:
             stalls += 1

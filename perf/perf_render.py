@@ -2,8 +2,10 @@
 
 Each backend runs in its own process (PyOpenGL binds one platform per process). Measured:
   ours      Renderer.render(color=True, masks=True, depth=False)
-  bare-seg  pyrender OffscreenRenderer.render on the very scene ours draws (its one GL pass)
+  bare-seg  pyrender OffscreenRenderer.render on the very scene and renderer ours uses (its one
+            GL pass, with our shaders); ours minus this is our whole overhead
   bare-lit  the usual pyrender set-up: Mesh.from_trimesh + directional light, one lit pass
+            (colour only: masks would need a second pass)
   unfixed   bare-lit on OSMesa without the context fix in legoeca.render.fixes
 The last line is ours / bare-seg on the default backend (target <= 1.2).
 """

@@ -125,6 +125,9 @@ def test_user_mistakes_exit_2(tmp_path):
     assert missing.exit_code == 2 and "Traceback" not in missing.output
     noise = runner.invoke(main, ["run", "identity", "--noise", "pink", "--manuals", "1"])
     assert noise.exit_code == 2 and noise.output.startswith("Error: ")
+    usage = runner.invoke(main, ["run", "identity", "--image-size", "8"])
+    assert usage.exit_code == 2
+    assert usage.output.strip().count("\n") == 0 and usage.output.startswith("Error: ")
 
 
 def test_list_shows_builtins():

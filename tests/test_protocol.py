@@ -207,8 +207,11 @@ def test_results_do_not_depend_on_worker_count(manuals):
 
 
 def test_bench_seeds_are_disjoint_from_training_seeds():
+    from legoeca.generate import split_of
+
     seeds = bench_manual_seeds(5, 2)
     assert min(seeds) >= BENCH_SEED_BASE
+    assert all(split_of(s) == "test" for s in seeds)
     assert len(set(seeds) | set(bench_manual_seeds(5, 3))) == 10
     with pytest.raises(BenchError):
         bench_manual_seeds(0, 0)

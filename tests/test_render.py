@@ -170,6 +170,8 @@ def test_meshes_uploaded_once_and_released(renderer):
     mesh = brick((20, 24, 20))
     items = [RenderItem(mesh, pose(40 * k, 0, 0), RED) for k in range(4)]
     cam = fit(items)
+    gc.collect()
+    renderer.render([], cam)  # drops meshes that earlier tests let die
     before = len(renderer._uploaded)
     renderer.render(items, cam)
     renderer.render(items[:2], cam)
@@ -233,26 +235,40 @@ def test_backend_selection_honours_env():
     )
 
 
-def test_osmesa_context_lookup_is_stable():
-    """The fix: one shader program however many frames, one PyOpenGL context store."""
+def test_osmesa_context_lookup_is_stable(renderer, scene):
+    """The fix: one shader program however many frames; PyOpenGL's context stores stop growing."""
     code = """
         import numpy as np, trimesh
         from legoeca.camera import Camera
         from legoeca.render import Renderer, RenderItem
         r = Renderer(64, 64, backend="osmesa")
-        import OpenGL.contextdata as cd
         item = RenderItem(trimesh.creation.box((40, 24, 20)), np.eye(4), (0.5, 0.5, 0.5))
         cam = Camera.fit(np.array([-20, -12, -10]), np.array([20, 12, 10]), width=64, height=64)
+        r.render([item], cam)
+        import OpenGL.contextdata as cd, OpenGL.platform as p
+        stores = len(cd.storedPointers)
         for _ in range(5):
             r.render([item], cam)
-        import OpenGL.platform as p
-        print(len(r._offscreen._renderer._program_cache._program_cache), len(cd.storedPointers),
-              type(p.GetCurrentContext()).__name__)
+        print(len(r._offscreen._renderer._program_cache._program_cache),
+              len(cd.storedPointers) - stores, type(p.GetCurrentContext()).__name__)
     """
-    proc = _run(code)
-    if "OSMesa" in proc.stderr and proc.returncode != 0:
-        pytest.skip("OSMesa not available: " + proc.stderr.strip().splitlines()[-1])
-    assert proc.stdout.split() == ["1", "1", "int"], proc.stderr
+    if renderer.backend == "osmesa":  # check this process's renderer; no subprocess needed
+        import OpenGL.contextdata
+        import OpenGL.platform
+
+        renderer.render(*scene)
+        stores = len(OpenGL.contextdata.storedPointers)
+        for _ in range(3):
+            renderer.render(*scene)
+        programs = renderer._offscreen._renderer._program_cache._program_cache
+        out = [len(programs), len(OpenGL.contextdata.storedPointers) - stores]
+        out = [*map(str, out), type(OpenGL.platform.GetCurrentContext()).__name__]
+    else:
+        proc = _run(code)
+        if "OSMesa" in proc.stderr and proc.returncode != 0:
+            pytest.skip("OSMesa not available: " + proc.stderr.strip().splitlines()[-1])
+        out = proc.stdout.split()
+    assert out == ["1", "0", "int"]
 
 
 def test_doctor_report(monkeypatch):

@@ -12,12 +12,16 @@ dE < 0 means the part at p explains the manual better than what lies behind it. 
 error keeps dE unbiased under zero-mean pixel noise, so the same rule serves the noisy view.
 
 Alternatives are every placement that mates a connection point of the part with a free one
-of the predicted shape (all distinct yaws), plus ground poses near the assembler's pose on an
-empty shape. A cheap pass on a subsample of the part's pixels (occlusion ignored) keeps the
-best few; those are scored exactly (occlusion by depth); the best *valid* one replaces the
-assembler's pose only if it beats it by a margin proportional to the part's pixel count, which
-keeps correct parts in place (low MPR). Parts are revisited once if anything moved. The
-part's pixels come from sprites (``sprites.py``): rendered once per type, colour and yaw.
+of the predicted shape (all distinct yaws), plus lattice poses within a few studs of the
+assembler's pose at the heights of the shape's free studs (ground poses on an empty shape).
+A cheap pass on a subsample of the part's pixels (occlusion ignored) keeps the best few;
+those are scored exactly (occlusion by depth). The best *valid* one replaces the assembler's
+pose only if it beats it by a margin proportional to the part's pixel count, which keeps
+correct parts in place (low MPR). A *loose* pose (overlapping nothing but not locked on,
+which happens when the part it sits on was misplaced in an earlier step) needs twice that
+margin over both the assembler's pose and the best valid one. Parts are revisited once if
+anything moved. The part's pixels come from sprites (``sprites.py``): rendered once per
+type, colour and yaw, pasted at the nearest pixel.
 """
 
 from __future__ import annotations
@@ -41,12 +45,13 @@ HARD_REASONS = ("overlaps the shape", "outside the 130³ grid", "below the groun
 class RenderCompareConfig:
     """Knobs of render-compare: search sizes and the decision margin."""
 
-    sample_points: int = 160  # pixels of a sprite used by the cheap first pass
+    sample_points: int = 96  # pixels of a sprite used by the cheap first pass
     finalists: int = 40  # candidates scored exactly per part
     margin: float = 0.15  # required gain, as a fraction of (part pixels x MARGIN_UNIT)
     margin_unit: float = 3 * 40.0**2  # squared RGB error of a clearly wrong pixel
     loose_factor: float = 2.0  # extra margin (x margin) for a pose that does not lock on
     loose_radius: int = 6  # half studs searched around the current pose at free-stud heights
+    loose_levels: int = 9  # plates above or below the current pose searched that way
     depth_tol: float = 2.0  # LDU a part may lie behind the rest and still show
     ground_radius: int = 8  # half studs searched around the assembler's pose on the ground
     passes: int = 2
@@ -130,10 +135,13 @@ class RenderCompareCorrector:
         if not len(cands):
             return None
         rough = np.full(len(cands), np.inf, np.float32)
+        table = np.concatenate([manual.reshape(-1, 3), rest_err.reshape(-1, 1)], axis=1)
         for yaw in part.distinct_yaws:
             sel = np.flatnonzero(cands[:, 3] == yaw)
             if len(sel):
-                rough[sel] = self._rough(view, (part_id, color, yaw), cands[sel], manual, rest_err)
+                rough[sel] = self._rough(
+                    view, (part_id, color, yaw), cands[sel], table, rest_err.shape
+                )
         order = np.argsort(rough, kind="stable")[: cfg.finalists]
         scored = []
         for idx in order:
@@ -164,7 +172,10 @@ class RenderCompareCorrector:
         rows = []
         if len(shape):
             rows.append(connection_candidates(shape, part, yaws)[0])
-            levels = set(int(v) for v in shape.free_studs()[:, 1]) | {current.y}
+            span = self.config.loose_levels
+            levels = {
+                int(v) for v in shape.free_studs()[:, 1] if abs(int(v) - current.y) <= span
+            } | {current.y}
             r = self.config.loose_radius
         else:
             levels, r = {0}, self.config.ground_radius
@@ -184,29 +195,30 @@ class RenderCompareCorrector:
         view: StepView,
         key: tuple[str, int, int],
         rows: np.ndarray,
-        manual: np.ndarray,
-        rest_err: np.ndarray,
+        table: np.ndarray,
+        size: tuple[int, int],
     ) -> np.ndarray:
-        """Cheap dE of many candidates of one yaw: a pixel subsample, occlusion ignored."""
-        cam = view.camera
-        sprite = self.sprites.get(cam, key)
+        """Cheap dE of many candidates of one yaw: a pixel subsample, occlusion ignored.
+
+        ``table`` holds, per pixel (row-major), the manual's RGB and the rest's error."""
+        sprite = self.sprites.get(view.camera, key)
         ys, xs = np.nonzero(sprite.mask)
         if not len(ys):
             return np.zeros(len(rows), np.float32)
         step = max(1, len(ys) // self.config.sample_points)
         ys, xs = ys[::step], xs[::step]
         colors = sprite.color[ys, xs]  # (P, 3)
-        world = rows[:, :3] * np.array([10.0, 8.0, 10.0])
-        px, _ = self.sprites.project(world)
+        px, _ = self.sprites.project(rows[:, :3] * np.array([10.0, 8.0, 10.0]))
         tops = np.rint(px[:, 1] - sprite.origin[1]).astype(np.int64)
         lefts = np.rint(px[:, 0] - sprite.origin[0]).astype(np.int64)
+        h, w = size
         rr = tops[:, None] + ys[None, :]
         cc = lefts[:, None] + xs[None, :]
-        h, w = rest_err.shape
         inside = (rr >= 0) & (rr < h) & (cc >= 0) & (cc < w)
-        rr, cc = np.clip(rr, 0, h - 1), np.clip(cc, 0, w - 1)
-        own = np.sum((colors[None, :, :] - manual[rr, cc]) ** 2, axis=-1)
-        gain = np.where(inside, own - rest_err[rr, cc], BIG)
+        flat = np.clip(rr, 0, h - 1) * w + np.clip(cc, 0, w - 1)
+        got = table[flat]  # (N, P, 4)
+        own = np.sum((colors[None, :, :] - got[..., :3]) ** 2, axis=-1)
+        gain = np.where(inside, own - got[..., 3], BIG)
         return gain.sum(axis=1) * step
 
 

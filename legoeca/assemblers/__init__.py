@@ -1,5 +1,6 @@
 """Assemblers: the interface and the built-in training-free assembler."""
 
 from .base import Assembler, StepInput, StepPart
+from .default import DefaultAssembler, DefaultAssemblerConfig
 
-__all__ = ["Assembler", "StepInput", "StepPart"]
+__all__ = ["Assembler", "DefaultAssembler", "DefaultAssemblerConfig", "StepInput", "StepPart"]

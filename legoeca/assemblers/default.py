@@ -97,14 +97,23 @@ class DefaultAssembler:
         """Evidence maps and camera maps of one step."""
         cfg = self.config
         cam = step.camera
-        scale = cfg.work_size / max(cam.width, cam.height)
-        work_cam = replace(cam, width=max(1, round(cam.width * scale)),
-                           height=max(1, round(cam.height * scale)))
+        scale = min(1.0, cfg.work_size / max(cam.width, cam.height))
+        work_cam = replace(
+            cam, width=max(1, round(cam.width * scale)), height=max(1, round(cam.height * scale))
+        )
         before = self._render_before(step.shape, cam)
-        ev = Evidence.build(step.image, before.color, before.depth,
-                            (work_cam.width, work_cam.height), cfg.blur, cfg.tau_color,
-                            cfg.tau_change, cfg.edge_sigma, cfg.tau_edge,
-                            round(cfg.roi_margin * work_cam.width / 512))
+        ev = Evidence.build(
+            step.image,
+            before.color,
+            before.depth,
+            (work_cam.width, work_cam.height),
+            cfg.blur,
+            cfg.tau_color,
+            cfg.tau_change,
+            cfg.edge_sigma,
+            cfg.tau_edge,
+            round(cfg.roi_margin * work_cam.width / 512),
+        )
         maps = {c: ev.score_maps(c) for c in sorted({p.color for p in step.parts})}
         return _Step(step, ev, Projection.of(work_cam), maps, ev.edges.reshape(1, -1))
 
@@ -144,21 +153,30 @@ class DefaultAssembler:
         for _ in range(cfg.refine_rounds):
             changed = False
             for i in range(len(parts)):
-                others = [Placement(parts[j].part_id, _pose(rows[j]), parts[j].color)
-                          for j in range(len(parts)) if j != i]
+                others = [
+                    Placement(parts[j].part_id, _pose(rows[j]), parts[j].color)
+                    for j in range(len(parts))
+                    if j != i
+                ]
                 shape = ctx.step.shape.copy()
                 depth = ctx.ev.depth.copy()
                 for o in others:
                     shape.add(o, check=False)
-                    fp = self._footprint(ctx, o.part_id, np.array([*o.pose.half, o.pose.yaw]),
-                                         ctx.maps[o.color], depth)
+                    fp = self._footprint(
+                        ctx,
+                        o.part_id,
+                        np.array([*o.pose.half, o.pose.yaw]),
+                        ctx.maps[o.color],
+                        depth,
+                    )
                     _explain(None, fp, depth)
-                cands = self._candidates(ctx, shape, parts[i].part_id, ctx.maps[parts[i].color],
-                                         depth)
+                cands = self._candidates(
+                    ctx, shape, parts[i].part_id, ctx.maps[parts[i].color], depth
+                )
                 for row in self._valid_rows(shape, parts[i].part_id, cands, cfg.refine_top):
                     if np.array_equal(row, rows[i]):
                         continue
-                    trial = rows[:i] + [row] + rows[i + 1:]
+                    trial = rows[:i] + [row] + rows[i + 1 :]
                     score = self._joint(ctx, trial)
                     if score > best + 1e-6 and self._sequential(ctx, trial):
                         rows, best, changed = trial, score, True
@@ -169,8 +187,10 @@ class DefaultAssembler:
     def _joint(self, ctx: _Step, rows: list[np.ndarray]) -> float:
         """Evidence summed over the pixels the step's parts cover, each pixel counted once for
         the part nearest the eye there (the way the image shows them)."""
-        fps = [self._footprint(ctx, sp.part_id, row, ctx.maps[sp.color], ctx.ev.depth)
-               for sp, row in zip(ctx.step.parts, rows, strict=True)]
+        fps = [
+            self._footprint(ctx, sp.part_id, row, ctx.maps[sp.color], ctx.ev.depth)
+            for sp, row in zip(ctx.step.parts, rows, strict=True)
+        ]
         flat = np.concatenate([fp.pixels for fp in fps])
         if not len(flat):
             return 0.0
@@ -190,8 +210,7 @@ class DefaultAssembler:
             for i in todo:
                 pid = ctx.step.parts[i].part_id
                 if shape.check(pid, _pose(rows[i])) is None:
-                    shape.add(Placement(pid, _pose(rows[i]), ctx.step.parts[i].color),
-                              check=False)
+                    shape.add(Placement(pid, _pose(rows[i]), ctx.step.parts[i].color), check=False)
                     todo.remove(i)
                     break
             else:
@@ -214,8 +233,9 @@ class DefaultAssembler:
 
         r = self._renderer_for(cam)
         rcam = replace(cam, width=r.width, height=r.height)
-        return r.render(scene_items(shape.placements, shape.catalog), rcam, color=True,
-                        masks=False, depth=True)
+        return r.render(
+            scene_items(shape.placements, shape.catalog), rcam, color=True, masks=False, depth=True
+        )
 
     def _template(self, part: Part, yaw: int, cam: Camera) -> tuple[Template, np.ndarray]:
         """The part's template for this view direction (drawn once, then cached) and the
@@ -228,13 +248,15 @@ class DefaultAssembler:
             self._templates[key] = hit
         return hit
 
-    def _footprint(self, ctx: _Step, part_id: str, row: np.ndarray, table: np.ndarray,
-                   depth: np.ndarray) -> Footprint:
+    def _footprint(
+        self, ctx: _Step, part_id: str, row: np.ndarray, table: np.ndarray, depth: np.ndarray
+    ) -> Footprint:
         t, levels = self._template(ctx.step.shape.catalog[part_id], int(row[3]), ctx.step.camera)
         return footprint(t.points, levels, row, table, depth, ctx.proj, self.config.depth_tol)
 
-    def _candidates(self, ctx: _Step, shape: Assembly, part_id: str, evidence: np.ndarray,
-                    depth: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def _candidates(
+        self, ctx: _Step, shape: Assembly, part_id: str, evidence: np.ndarray, depth: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
         """Candidate pose rows of one part on `shape`, best first, and their scores."""
         cfg = self.config
         part = shape.catalog[part_id]
@@ -244,27 +266,41 @@ class DefaultAssembler:
         else:
             poses, votes = np.zeros((0, 4), np.int32), np.zeros(0, np.int64)
         if not len(poses):
-            poses, votes = ground_candidates(ctx.proj, evidence.max(axis=0).reshape(
-                ctx.ev.depth.shape), part, yaws, cfg.ground_radius)
+            poses, votes = ground_candidates(
+                ctx.proj,
+                evidence.max(axis=0).reshape(ctx.ev.depth.shape),
+                part,
+                yaws,
+                cfg.ground_radius,
+            )
         scores = np.zeros(len(poses), np.float32)
         for yaw in yaws:
             sel = poses[:, 3] == yaw
             if sel.any():
                 t, levels = self._template(part, yaw, ctx.step.camera)
-                scores[sel] = score_points(t.points, levels, poses[sel], evidence, depth,
-                                           ctx.proj, cfg.depth_tol)
+                scores[sel] = score_points(
+                    t.points, levels, poses[sel], evidence, depth, ctx.proj, cfg.depth_tol
+                )
                 if cfg.edge_weight:
                     scores[sel] += cfg.edge_weight * score_points(
-                        t.edges, np.zeros(len(t.edges), np.int64), poses[sel], ctx.lines,
-                        depth, ctx.proj, cfg.depth_tol)
+                        t.edges,
+                        np.zeros(len(t.edges), np.int64),
+                        poses[sel],
+                        ctx.lines,
+                        depth,
+                        ctx.proj,
+                        cfg.depth_tol,
+                    )
         key_depth = ctx.proj.depth(poses[:, :3] * HALF_UNITS_LDU + np.array(part.keypoint))
         # best score, then most votes, then nearer the eye, then the pose itself (determinism)
-        order = np.lexsort((poses[:, 3], poses[:, 2], poses[:, 1], poses[:, 0], key_depth,
-                            -votes, -scores))
+        order = np.lexsort(
+            (poses[:, 3], poses[:, 2], poses[:, 1], poses[:, 0], key_depth, -votes, -scores)
+        )
         return poses[order], scores[order]
 
-    def _first_valid(self, shape: Assembly, part_id: str,
-                     cands: tuple[np.ndarray, np.ndarray]) -> tuple[np.ndarray, bool, float]:
+    def _first_valid(
+        self, shape: Assembly, part_id: str, cands: tuple[np.ndarray, np.ndarray]
+    ) -> tuple[np.ndarray, bool, float]:
         """The best-scoring valid candidate, or the best-scoring one when none is valid."""
         poses, scores = cands
         for k in range(min(len(poses), self.config.max_checks)):
@@ -272,8 +308,9 @@ class DefaultAssembler:
                 return poses[k], True, float(scores[k])
         return poses[0], False, float(scores[0])
 
-    def _valid_rows(self, shape: Assembly, part_id: str, cands: tuple[np.ndarray, np.ndarray],
-                    n: int) -> list[np.ndarray]:
+    def _valid_rows(
+        self, shape: Assembly, part_id: str, cands: tuple[np.ndarray, np.ndarray], n: int
+    ) -> list[np.ndarray]:
         """Up to `n` valid candidates, best first (among the first `max_checks`)."""
         out = []
         for row in cands[0][: self.config.max_checks]:

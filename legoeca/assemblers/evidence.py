@@ -20,6 +20,9 @@ from ..colors import rgb
 # part's colour by a factor in 0.5..1; templates say which factor each point gets).
 LEVELS = np.linspace(0.5, 1.0, 11, dtype=np.float32)
 LUMA = np.array([0.299, 0.587, 0.114], np.float32)
+NOISE_PER_BLUR_PX = 25.0  # estimated noise sigma per pixel of adaptive blur
+MAX_BLUR = 3.0  # px
+NOISE_TAU_GAIN = 2.0  # how much the noise left after blurring widens the colour match
 
 
 def resample(image: np.ndarray, width: int, height: int) -> np.ndarray:
@@ -63,9 +66,19 @@ class Evidence:
     roi: tuple[int, int, int, int]  # rows r0:r1, cols c0:c1 around the changed pixels
 
     @classmethod
-    def build(cls, image: np.ndarray, before_color: np.ndarray, before_depth: np.ndarray,
-              size: tuple[int, int], blur: float, tau_color: float, tau_change: float,
-              edge_sigma: float, tau_edge: float, roi_margin: int) -> Evidence:
+    def build(
+        cls,
+        image: np.ndarray,
+        before_color: np.ndarray,
+        before_depth: np.ndarray,
+        size: tuple[int, int],
+        blur: float,
+        tau_color: float,
+        tau_change: float,
+        edge_sigma: float,
+        tau_edge: float,
+        roi_margin: int,
+    ) -> Evidence:
         """Resample both images to `size` (w, h), blur them, and measure the change and the
         line response (|Laplacian of Gaussian| of the luma, as MEPNet's edge input)."""
         w, h = size
@@ -73,6 +86,12 @@ class Evidence:
         bef = resample(before_color, w, h)
         log = np.abs(gaussian_laplace(img @ LUMA, edge_sigma, mode="nearest"))
         edges = 1.0 - 2.0 * np.exp(-(log * log) / np.float32(2.0 * tau_edge * tau_edge))
+        # noise adaptation: blur more and widen the matches the noisier the image looks
+        sigma = noise_sigma(img, bef)
+        blur = max(blur, min(sigma / NOISE_PER_BLUR_PX, MAX_BLUR))
+        left = sigma * (1.0 if blur < 0.3 else 1.0 / (2.0 * np.sqrt(np.pi) * blur))
+        tau_color = float(np.hypot(tau_color, NOISE_TAU_GAIN * left))
+        tau_change = float(np.hypot(tau_change, NOISE_TAU_GAIN * left))
         if blur > 0:
             img = gaussian_filter(img, (blur, blur, 0), mode="nearest")
             bef = gaussian_filter(bef, (blur, blur, 0), mode="nearest")
@@ -80,9 +99,16 @@ class Evidence:
         diff = img - bef
         d2 = np.einsum("hwc,hwc->hw", diff, diff)
         changed = 1.0 - np.exp(-d2 / np.float32(2.0 * tau_change * tau_change))
-        return cls(img, bef, (depth > 0).astype(np.float32), depth, changed.astype(np.float32),
-                   edges.astype(np.float32), tau_color, _roi(changed > 0.5, roi_margin))
-
+        return cls(
+            img,
+            bef,
+            (depth > 0).astype(np.float32),
+            depth,
+            changed.astype(np.float32),
+            edges.astype(np.float32),
+            tau_color,
+            _roi(changed > 0.5, roi_margin),
+        )
 
     def score_maps(self, color_code: int) -> np.ndarray:
         """Evidence (len(LEVELS), h * w) in -1..1 that a new part of this LDraw colour, shaded
@@ -113,14 +139,35 @@ class Evidence:
         return out.reshape(len(LEVELS), -1)
 
 
+def noise_sigma(image: np.ndarray, before: np.ndarray) -> float:
+    """Robust estimate of the per-channel noise sigma of `image` (0..255 units) from its
+    residual against the clean render of the shape before. On the white background the
+    positive half of the noise is clipped away, so the 75th percentile of |residual| there is
+    the median of |noise| (0.674 sigma); elsewhere the 25th percentile of |residual| over
+    mid-tone parts (0.319 sigma), which tolerates the pixels the new parts changed."""
+    luma = before @ LUMA
+    back = luma > 254.5
+    if back.sum() >= 2000:
+        r = np.abs(image[back] - before[back])
+        return float(np.percentile(r, 75) / 0.6745)
+    mid = (luma > 40) & (luma < 215)
+    if mid.sum() >= 500:
+        return float(np.percentile(np.abs(image[mid] - before[mid]), 25) / 0.3186)
+    return 0.0
+
+
 def _roi(mask: np.ndarray, margin: int) -> tuple[int, int, int, int]:
     """Bounding box (r0, r1, c0, c1) of the True pixels grown by `margin`; empty if none."""
     rows, cols = np.flatnonzero(mask.any(axis=1)), np.flatnonzero(mask.any(axis=0))
     if not len(rows):
         return 0, 0, 0, 0
     h, w = mask.shape
-    return (max(rows[0] - margin, 0), min(rows[-1] + 1 + margin, h),
-            max(cols[0] - margin, 0), min(cols[-1] + 1 + margin, w))
+    return (
+        max(rows[0] - margin, 0),
+        min(rows[-1] + 1 + margin, h),
+        max(cols[0] - margin, 0),
+        min(cols[-1] + 1 + margin, w),
+    )
 
 
 def level_index(shade: np.ndarray) -> np.ndarray:

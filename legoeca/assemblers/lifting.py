@@ -16,8 +16,9 @@ from ..parts import Part
 from .templates import HALF_UNITS_LDU, Projection
 
 
-def connection_candidates(shape: Assembly, part: Part,
-                          yaws: list[int]) -> tuple[np.ndarray, np.ndarray]:
+def connection_candidates(
+    shape: Assembly, part: Part, yaws: list[int]
+) -> tuple[np.ndarray, np.ndarray]:
     """Unique translations (C, 4) of (hx, y, hz, yaw) that mate a connection point of `part`
     with a free one of `shape`, and the number of pairings that vote for each (C,)."""
     free_s, free_a = shape.free_studs(), shape.free_antistuds()
@@ -35,8 +36,9 @@ def connection_candidates(shape: Assembly, part: Part,
     return poses[keep], votes[keep]
 
 
-def ground_candidates(proj: Projection, evidence: np.ndarray, part: Part, yaws: list[int],
-                      radius: int) -> tuple[np.ndarray, np.ndarray]:
+def ground_candidates(
+    proj: Projection, evidence: np.ndarray, part: Part, yaws: list[int], radius: int
+) -> tuple[np.ndarray, np.ndarray]:
     """Ground poses (y = 0) within `radius` half studs of the point on the part's mid-height
     plane behind the centroid of the positive evidence (one vote each)."""
     pos = evidence > 0.25
@@ -51,7 +53,9 @@ def ground_candidates(proj: Projection, evidence: np.ndarray, part: Part, yaws: 
     cx, cz = (int(round(v / HALF_UNITS_LDU[0])) for v in xz)
     d = np.arange(-radius, radius + 1)
     gx, gz = np.meshgrid(cx + d, cz + d, indexing="ij")
-    out = [np.column_stack([gx.ravel(), np.zeros(gx.size, int), gz.ravel(),
-                            np.full(gx.size, yaw)]) for yaw in yaws]
+    out = [
+        np.column_stack([gx.ravel(), np.zeros(gx.size, int), gz.ravel(), np.full(gx.size, yaw)])
+        for yaw in yaws
+    ]
     poses = np.concatenate(out).astype(np.int32)
     return poses, np.ones(len(poses), np.int64)

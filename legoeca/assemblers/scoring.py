@@ -26,8 +26,9 @@ class Footprint:
     values: np.ndarray  # (K,) float32
 
 
-def _project(points: np.ndarray, poses: np.ndarray, proj: Projection,
-             shape: tuple[int, int]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _project(
+    points: np.ndarray, poses: np.ndarray, proj: Projection, shape: tuple[int, int]
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Flat pixel index (C, N), inside-image mask (C, N) and depth (C, N) of every point."""
     h, w = shape
     t = poses[:, :3].astype(np.float64) * HALF_UNITS_LDU
@@ -41,16 +42,22 @@ def _project(points: np.ndarray, poses: np.ndarray, proj: Projection,
     return flat, inside, depth
 
 
-def _visible(flat: np.ndarray, depth: np.ndarray, depth_map: np.ndarray,
-             tol: float) -> np.ndarray:
+def _visible(flat: np.ndarray, depth: np.ndarray, depth_map: np.ndarray, tol: float) -> np.ndarray:
     """Whether each point is in front of (or level with) what the shape so far shows."""
     scene = depth_map.ravel()[flat]
     return (scene == 0) | (depth <= scene + np.float32(tol))
 
 
-def score_points(points: np.ndarray, rows: np.ndarray, poses: np.ndarray, table: np.ndarray,
-                 depth_map: np.ndarray, proj: Projection, tol: float,
-                 chunk: int = 1024) -> np.ndarray:
+def score_points(
+    points: np.ndarray,
+    rows: np.ndarray,
+    poses: np.ndarray,
+    table: np.ndarray,
+    depth_map: np.ndarray,
+    proj: Projection,
+    tol: float,
+    chunk: int = 1024,
+) -> np.ndarray:
     """Evidence summed (C,) under `points` placed at each pose row (hx, y, hz, yaw); point i
     reads row `rows[i]` of the flat evidence `table` (L, h * w)."""
     out = np.zeros(len(poses), np.float32)
@@ -59,15 +66,22 @@ def score_points(points: np.ndarray, rows: np.ndarray, poses: np.ndarray, table:
     flat_table = table.ravel()
     offset = (np.asarray(rows, np.int64) * table.shape[1])[None, :]
     for s in range(0, len(poses), chunk):
-        flat, inside, depth = _project(points, poses[s:s + chunk], proj, depth_map.shape)
+        flat, inside, depth = _project(points, poses[s : s + chunk], proj, depth_map.shape)
         e = np.where(inside, flat_table[flat + offset], np.float32(-1.0))
         vis = _visible(flat, depth, depth_map, tol) | ~inside
-        out[s:s + chunk] = np.where(vis, e, np.float32(0.0)).sum(axis=1)
+        out[s : s + chunk] = np.where(vis, e, np.float32(0.0)).sum(axis=1)
     return out
 
 
-def footprint(points: np.ndarray, rows: np.ndarray, pose: np.ndarray, table: np.ndarray,
-              depth_map: np.ndarray, proj: Projection, tol: float) -> Footprint:
+def footprint(
+    points: np.ndarray,
+    rows: np.ndarray,
+    pose: np.ndarray,
+    table: np.ndarray,
+    depth_map: np.ndarray,
+    proj: Projection,
+    tol: float,
+) -> Footprint:
     """The visible projected points of one placed pose (hx, y, hz, yaw) and their evidence."""
     flat, inside, depth = _project(points, pose[None, :], proj, depth_map.shape)
     keep = inside[0] & _visible(flat, depth, depth_map, tol)[0]

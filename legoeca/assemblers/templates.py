@@ -73,10 +73,21 @@ def render_template(part: Part, yaw: int, camera: Camera, renderer) -> Template:
     w, h = renderer.width, renderer.height
     radius = float(np.linalg.norm(np.abs(part.mesh.bounds).max(axis=0))) * 1.05 + 2.0
     ldu_px = max(1.0, 2.0 * radius / min(w, h))
-    cam = replace(camera, target=(0.0, 0.0, 0.0), half_extent=ldu_px * max(w, h) / 2.0,
-                  width=w, height=h, distance=radius + 1000.0)
-    res = renderer.render(scene_items([Placement(part.id, Pose(0, 0, 0, yaw), WHITE)]), cam,
-                          color=True, masks=True, depth=True)
+    cam = replace(
+        camera,
+        target=(0.0, 0.0, 0.0),
+        half_extent=ldu_px * max(w, h) / 2.0,
+        width=w,
+        height=h,
+        distance=radius + 1000.0,
+    )
+    res = renderer.render(
+        scene_items([Placement(part.id, Pose(0, 0, 0, yaw), WHITE)]),
+        cam,
+        color=True,
+        masks=True,
+        depth=True,
+    )
     fg = res.masks >= 0
     value = res.color.astype(np.float32).mean(axis=2) / 255.0 / WHITE_RGB
     line = fg & (value < LINE_BELOW)
@@ -87,8 +98,13 @@ def render_template(part: Part, yaw: int, camera: Camera, renderer) -> Template:
     surf = fg & ~line & grid
     edge_grid = (dr * 7 + dc * 13) % max(1, int(round(EDGE_SPACING_LDU / ldu_px))) == 0
     edge = line & edge_grid
-    return Template(part.id, yaw, _back_project(cam, res.depth, surf),
-                    np.clip(value[surf], 0.0, 1.0), _back_project(cam, res.depth, edge))
+    return Template(
+        part.id,
+        yaw,
+        _back_project(cam, res.depth, surf),
+        np.clip(value[surf], 0.0, 1.0),
+        _back_project(cam, res.depth, edge),
+    )
 
 
 def _back_project(cam: Camera, depth: np.ndarray, sel: np.ndarray) -> np.ndarray:

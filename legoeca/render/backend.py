@@ -3,7 +3,8 @@
 PyOpenGL binds its platform once per process, at `import OpenGL.platform`, from the
 `PYOPENGL_PLATFORM` environment variable; pyrender reads the same variable when it opens a
 context. So the choice is made here, written to the environment (where joblib/loky workers
-inherit it), and never changed afterwards in the same process.
+inherit it), and never changed afterwards in the same process. Call `select_backend()` in a
+parent process before starting workers, so that they skip the probing (about a second).
 """
 
 from __future__ import annotations

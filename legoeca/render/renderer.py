@@ -2,8 +2,8 @@
 
 One `pyrender.OffscreenRenderer` and one persistent `pyrender.Scene` live as long as the
 `Renderer`; part meshes are uploaded once per trimesh object and reused. Each frame is a single
-segmentation pass (flat id colours, depth test on), from which `shading` derives the masks, the
-depth and the shaded, outlined colour image.
+segmentation pass with our shaders (`glsl`: id colour + lighting term, depth test on), from
+which `shading` derives the masks, the depth and the lit, outlined colour image.
 """
 
 from __future__ import annotations
@@ -18,7 +18,7 @@ import trimesh
 from PIL import Image
 
 from legoeca.camera import Camera
-from legoeca.render import shading
+from legoeca.render import glsl, shading
 from legoeca.render.backend import select_backend
 from legoeca.render.fixes import import_pyrender
 
@@ -70,6 +70,7 @@ class Renderer:
         self._pr = import_pyrender(self.backend)
         self.width, self.height = int(width), int(height)
         self._offscreen = self._pr.OffscreenRenderer(self.width, self.height)
+        glsl.install(self._offscreen, shading.LIGHT)
         self._scene = self._pr.Scene(bg_color=(0.0, 0.0, 0.0, 1.0))
         self._camera = self._pr.OrthographicCamera(xmag=1.0, ymag=1.0, znear=1.0, zfar=2.0)
         self._camera_node = self._scene.add(self._camera)
@@ -112,12 +113,18 @@ class Renderer:
             lin = self._offscreen.render(self._scene, flags, seg_map)
             return RenderResult(depth=shading.ortho_depth(lin, znear, zfar))
         seg, lin = self._offscreen.render(self._scene, flags, seg_map)
-        z = shading.ortho_depth(lin, znear, zfar)
         ids = shading.decode_ids(seg, len(items))
-        result = RenderResult(depth=z if depth else None, masks=ids if masks else None)
+        z = shading.ortho_depth(lin, znear, zfar) if depth else None
+        result = RenderResult(depth=z, masks=ids if masks else None)
         if color:
-            colors = np.array([it.color for it in items], np.float32).reshape(-1, 3)
-            result.color = shading.shade(ids, z, colors, camera)
+            result.color = np.full((self.height, self.width, 3), 255, np.uint8)
+            box = shading.item_box(ids)
+            if box is not None:  # only the items' bounding box needs work
+                z_box = shading.ortho_depth(lin[box], znear, zfar) if z is None else z[box]
+                colors = np.array([it.color for it in items], np.float32).reshape(-1, 3)
+                result.color[box] = shading.shade(
+                    ids[box], seg[box][..., 2], z_box, colors, camera.ldu_per_pixel
+                )
         return result
 
     def render_part(
@@ -130,8 +137,12 @@ class Renderer:
         masks: bool = False,
         depth: bool = False,
     ) -> RenderResult:
-        """One part alone at its pose through `camera`; with `crop`, a tight square around it
-        resized to `crop` x `crop` (the whole frame if the part is out of view)."""
+        """One part alone at its pose through `camera`, optionally cropped square and resized.
+
+        With `crop`, a tight square around the part (CROP_MARGIN free) is resized to `crop` x
+        `crop` pixels (bilinear for colour, nearest for masks and depth); the whole frame if the
+        part is out of view.
+        """
         full = self.render(
             [item], camera, color=color, masks=masks or crop is not None, depth=depth
         )
@@ -162,7 +173,7 @@ class Renderer:
         self._drop_dead_meshes()
         used: dict[int, int] = {}
         seg_map: dict[Any, np.ndarray] = {}
-        corners = []
+        boxes, poses = [], []
         id_colors = shading.id_colors(len(items))
         for i, item in enumerate(items):
             entry = self._upload(item.mesh)
@@ -176,9 +187,10 @@ class Renderer:
             pose = np.asarray(item.transform, dtype=float)
             self._scene.set_pose(node, pose)
             seg_map[node] = id_colors[i]
-            corners.append(entry.corners @ pose[:3, :3].T + pose[:3, 3])
+            boxes.append(entry.corners)
+            poses.append(pose)
         cam_pose = camera.pose()
-        znear, zfar = _depth_range(corners, cam_pose, camera.distance)
+        znear, zfar = _depth_range(boxes, poses, cam_pose, camera.distance)
         self._camera.xmag, self._camera.ymag = camera.xmag, camera.ymag
         self._camera.znear, self._camera.zfar = znear, zfar
         self._scene.set_pose(self._camera_node, cam_pose)
@@ -218,15 +230,16 @@ class Renderer:
 
 
 def _depth_range(
-    corners: list[np.ndarray], cam_pose: np.ndarray, distance: float
+    boxes: list[np.ndarray], poses: list[np.ndarray], cam_pose: np.ndarray, distance: float
 ) -> tuple[float, float]:
     """znear/zfar that just cover the items' bounding boxes (tight range = precise depth)."""
-    if not corners:
+    if not boxes:
         return max(distance - 1.0, 1.0), distance + 1.0
-    pts = np.concatenate(corners)
-    # Eye distance along the view direction: -(camera z) = (eye - p) . back.
     back, eye = cam_pose[:3, 2], cam_pose[:3, 3]
-    d = eye @ back - pts @ back
+    poses_ = np.stack(poses)
+    # Eye distance of p = R c + t along the view direction: (eye - p) . back.
+    along = np.einsum("nkj,nij,i->nk", np.stack(boxes), poses_[:, :3, :3], back)
+    d = (eye @ back - poses_[:, :3, 3] @ back)[:, None] - along
     pad = _DEPTH_PAD + 0.01 * float(d.max() - d.min())
     znear = max(float(d.min()) - pad, 1.0)
     return znear, max(float(d.max()) + pad, znear + 1.0)

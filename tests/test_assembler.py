@@ -15,8 +15,10 @@ from legoeca.scene import scene_items, step_images
 SIZE = 512
 SEEDS = range(8)
 MIN_VISIBLE = 0.5  # share of a part's own silhouette that the manual image shows
-# Measured 94.9 % on seeds 0-9 at 512 px (docs/ASSEMBLER.md); the 95 % goal is missed mainly on
-# 87087 (a 1x1 brick whose only asymmetry is a small side stud, hidden for two of four yaws).
+# The generator keeps every new part at least half visible from the camera, so every part
+# counts. Measured: 95.7 % of 491 parts on seeds 0-5 with default manuals; 93.2 % of 207 parts on
+# these small manuals, where 4 of the 14 misses are 87087 (a 1x1 brick whose only asymmetry, a
+# side stud, faces away from the camera for two of its four yaws). The bar leaves room for that.
 MIN_ACCURACY = 0.92
 
 
@@ -76,9 +78,9 @@ def test_clean_images_place_visible_parts_exactly(cases, clean_results):
     correct = total = 0
     for (m, k, _, share), (_, _, poses) in zip(cases, clean_results, strict=True):
         for lab in match_and_label(m.shape_before(0).catalog, m.steps[k].parts, poses):
-            if share[lab.truth_index] >= MIN_VISIBLE:
-                total += 1
-                correct += lab.status == "correct"
+            assert share[lab.truth_index] >= MIN_VISIBLE / 2  # the generator's promise
+            total += 1
+            correct += lab.status == "correct"
     assert total >= 60
     assert correct / total >= MIN_ACCURACY, (correct, total)
 

@@ -36,7 +36,7 @@ test: install lint
 
 # The main job end to end on a small default: a dataset, its statistics, a benchmark run.
 DEMO_MANUALS ?= 8
-BENCH_MANUALS ?= 3
+BENCH_MANUALS ?= 2
 demo: install
 	$(VENV)/bin/legoeca doctor
 	$(VENV)/bin/legoeca render-manual --seed 0 --out $(DEMO)/manual-0

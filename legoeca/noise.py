@@ -25,7 +25,7 @@ from .errors import UserError
 
 MODELS = ("gaussian", "scanet-uint8")
 # The one place to tune the default noise: sigma drawn uniformly from this range (0..255 units).
-DEFAULT_SIGMA = (80.0, 160.0)  # measured: gives the figure-3 error mix (docs/ASSEMBLER.md)
+DEFAULT_SIGMA = (100.0, 180.0)  # docs/ASSEMBLER.md: the error mix this gives
 DEFAULT_MEAN = 0.0
 DEFAULT_COPIES = (3, 5)
 

@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
+from test_metrics import table
 
 from benchmark.metrics import METRICS_VERSION, STATUSES, confusion, score
 from benchmark.report import (
@@ -20,25 +21,6 @@ from benchmark.report import (
     write_per_manual_csv,
     write_results_json,
 )
-
-# manual, step, part, asm_correct, cor_correct, asm_status, pred_status (as in test_metrics)
-ROWS = [
-    ("A", 1, 0, 1, 1, "correct", "correct"),
-    ("A", 1, 1, 1, 1, "correct", "correct"),
-    ("A", 2, 0, 1, 1, "correct", "correct"),
-    ("A", 2, 1, 0, 1, "position", "position"),
-    ("A", 3, 0, 1, 1, "correct", "position"),
-    ("A", 4, 0, 1, 1, "correct", "correct"),
-    ("A", 4, 1, 1, 1, "correct", "correct"),
-    ("A", 4, 2, 1, 0, "correct", "rotation"),
-    ("B", 1, 0, 0, 1, "rotation", "rotation"),
-    ("B", 1, 1, 0, 0, "both", "position"),
-]
-
-
-def table() -> pd.DataFrame:
-    cols = ["manual", "step", "part", "asm_correct", "cor_correct", "asm_status", "pred_status"]
-    return pd.DataFrame(ROWS, columns=cols)
 
 
 def test_format_table() -> None:

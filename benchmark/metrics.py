@@ -231,10 +231,12 @@ def chamfer_distance_twins(
     d_ab = np.zeros(len(pa))
     d_ba = np.zeros(len(pb))
     ask_a, ask_b = ~np.asarray(a_twin, bool), ~np.asarray(b_twin, bool)
+    # unbalanced trees answer these surface-sample queries about twice as fast (same result)
+    tree = {"balanced_tree": False, "compact_nodes": False}
     if ask_a.any():
-        d_ab[ask_a] = cKDTree(pb).query(pa[ask_a], k=1)[0]
+        d_ab[ask_a] = cKDTree(pb, **tree).query(pa[ask_a], k=1)[0]
     if ask_b.any():
-        d_ba[ask_b] = cKDTree(pa).query(pb[ask_b], k=1)[0]
+        d_ba[ask_b] = cKDTree(pa, **tree).query(pb[ask_b], k=1)[0]
     return float((np.mean(d_ab**2) + np.mean(d_ba**2)) * CD_SCALE)
 
 

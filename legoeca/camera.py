@@ -8,6 +8,7 @@ World units are LDU with y up (FACTS §1).
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -50,7 +51,11 @@ class Camera:
         return pose
 
     def view(self) -> np.ndarray:
-        """World-to-camera 4x4."""
+        """World-to-camera 4x4 (computed once per camera; do not modify it)."""
+        return self._view
+
+    @cached_property
+    def _view(self) -> np.ndarray:
         return np.linalg.inv(self.pose())
 
     @property
@@ -67,7 +72,8 @@ class Camera:
         Pixel (0, 0) is the top-left corner of the top-left pixel; depth grows away from the eye.
         """
         pts = np.asarray(points, dtype=float).reshape(-1, 3)
-        cam = pts @ self.view()[:3, :3].T + self.view()[:3, 3]
+        view = self.view()
+        cam = pts @ view[:3, :3].T + view[:3, 3]
         col = (cam[:, 0] / self.xmag + 1.0) * 0.5 * self.width
         row = (1.0 - cam[:, 1] / self.ymag) * 0.5 * self.height
         return np.stack([col, row], axis=1), -cam[:, 2]

@@ -5,6 +5,8 @@ default 512 x 512 images and 10,000 points per part) in one process, per correct
 wall and CPU seconds per manual. The last line projects the paper's 150 test manuals with the
 identity corrector over all cores of this machine; the target is 15 minutes on 2 cores.
 CPU seconds are reported too because wall time suffers when other work shares the cores.
+Projections scale the measured time per step to the generator's mean manual length (27 steps)
+when the sample's manuals are shorter, so a short sample does not flatter them.
 """
 
 from __future__ import annotations
@@ -14,6 +16,7 @@ import os
 import time
 
 from benchmark.protocol import BenchConfig, generated_manuals, run_benchmark
+from legoeca.manual import ManualConfig
 
 TARGET_S = 15 * 60
 PAPER_MANUALS = 150
@@ -48,11 +51,15 @@ def main() -> None:
         )
     for corrector, (wall, _cpu) in timings.items():
         if corrector != "identity":
+            scale = max(ManualConfig().mean_steps / steps, 1.0)
             print(
                 f"projection, {PAPER_MANUALS} manuals with {corrector} on {cores} cores: "
-                f"{PAPER_MANUALS * wall / cores / 60:.1f} min"
+                f"{PAPER_MANUALS * wall * scale / cores / 60:.1f} min"
             )
     wall, cpu = timings["identity"]
+    # per step, times the generator's mean manual length, so a short sample does not flatter
+    scale = max(ManualConfig().mean_steps / steps, 1.0)
+    wall, cpu = wall * scale, cpu * scale
     projected = PAPER_MANUALS * wall / cores
     verdict = "within" if projected <= TARGET_S else "OVER"
     print(

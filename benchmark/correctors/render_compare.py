@@ -184,9 +184,7 @@ class RenderCompareCorrector:
         gx, gz = (g.ravel() for g in np.meshgrid(hx + d, hz + d, indexing="ij"))
         for y in sorted(levels):
             for yaw in yaws:
-                rows.append(
-                    np.column_stack([gx, np.full(gx.size, y), gz, np.full(gx.size, yaw)])
-                )
+                rows.append(np.column_stack([gx, np.full(gx.size, y), gz, np.full(gx.size, yaw)]))
         poses = np.unique(np.concatenate(rows).astype(np.int32), axis=0)
         return poses[poses[:, 1] >= 0]
 

@@ -6,51 +6,12 @@ Each command is a thin wrapper over :mod:`benchmark.protocol`, :mod:`benchmark.m
 
 from __future__ import annotations
 
-import functools
-import sys
 from pathlib import Path
 
 import click
 
 from benchmark.errors import BenchError
-from legoeca.errors import UserError
-
-
-def user_errors(fn):
-    """Turn a BenchError/UserError (or a bad file) into one line on stderr and exit code 2."""
-
-    @functools.wraps(fn)
-    def wrapper(*args, **kwargs):
-        try:
-            return fn(*args, **kwargs)
-        except (
-            BenchError,
-            UserError,
-            FileNotFoundError,
-            PermissionError,
-            IsADirectoryError,
-        ) as exc:
-            click.echo(f"Error: {exc}", err=True)
-            sys.exit(2)
-
-    return wrapper
-
-
-class OneLineErrors(click.Group):
-    """A click group whose usage errors are one line `Error: …` (exit 2), like user errors."""
-
-    def main(self, args=None, prog_name=None, complete_var=None, standalone_mode=True, **extra):
-        if not standalone_mode:
-            return super().main(args, prog_name, complete_var, False, **extra)
-        try:
-            code = super().main(args, prog_name, complete_var, False, **extra)
-        except click.exceptions.Abort:
-            click.echo("Aborted!", err=True)
-            sys.exit(1)
-        except click.ClickException as exc:
-            click.echo(f"Error: {exc.format_message()}", err=True)
-            sys.exit(exc.exit_code)
-        sys.exit(code if isinstance(code, int) else 0)
+from legoeca.clitools import OneLineErrors, user_errors
 
 
 @click.group(cls=OneLineErrors, context_settings={"help_option_names": ["-h", "--help"]})

@@ -2,31 +2,16 @@
 
 from __future__ import annotations
 
-import functools
 import json
 import sys
 from pathlib import Path
 
 import click
 
-from .errors import UserError
+from .clitools import OneLineErrors, user_errors
 
 
-def user_errors(fn):
-    """Turn a UserError (or a bad file) into a one-line message and exit code 2."""
-
-    @functools.wraps(fn)
-    def wrapper(*args, **kwargs):
-        try:
-            return fn(*args, **kwargs)
-        except (UserError, OSError) as exc:
-            click.echo(f"Error: {exc}", err=True)
-            sys.exit(2)
-
-    return wrapper
-
-
-@click.group(context_settings={"help_option_names": ["-h", "--help"]})
+@click.group(cls=OneLineErrors, context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(package_name="legoeca")
 def main() -> None:
     """legoeca: regenerate the LEGO-ECA dataset, describe it, and look at it."""

@@ -231,8 +231,9 @@ def chamfer_distance_twins(
     d_ab = np.zeros(len(pa))
     d_ba = np.zeros(len(pb))
     ask_a, ask_b = ~np.asarray(a_twin, bool), ~np.asarray(b_twin, bool)
-    # unbalanced trees answer these surface-sample queries about twice as fast (same result)
-    tree = {"balanced_tree": False, "compact_nodes": False}
+    # unbalanced trees with larger leaves answer these surface-sample queries faster, with the
+    # same result (measured on 1M points: 7.0 s balanced, 5.2 s unbalanced, 4.0 s with leaves of 64)
+    tree = {"balanced_tree": False, "compact_nodes": False, "leafsize": 64}
     if ask_a.any():
         d_ab[ask_a] = cKDTree(pb, **tree).query(pa[ask_a], k=1)[0]
     if ask_b.any():

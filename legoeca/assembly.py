@@ -266,18 +266,6 @@ class Assembly:
         """The 130³ boolean occupancy grid (a copy)."""
         return self.grid.copy()
 
-    def bounds_ldu(self) -> tuple[np.ndarray, np.ndarray]:
-        """Axis-aligned bounds (LDU) of all part meshes; a unit box at the origin when empty."""
-        if not self.placements:
-            return np.array([-20.0, 0.0, -20.0]), np.array([20.0, 24.0, 20.0])
-        los, his = [], []
-        for p in self.placements:
-            corners = _box_corners(*self.catalog[p.part_id].mesh.bounds)
-            world = corners @ p.pose.rotation().T + p.pose.translation_ldu()
-            los.append(world.min(0))
-            his.append(world.max(0))
-        return np.min(los, axis=0), np.max(his, axis=0)
-
     def vertices_ldu(self) -> np.ndarray:
         """Every part mesh's vertices in world LDU (what a camera must frame)."""
         if not self.placements:
@@ -300,12 +288,6 @@ class Assembly:
             pts, _ = trimesh.sample.sample_surface(mesh, per_part, seed=seed + i)
             out.append(pts @ p.pose.rotation().T + p.pose.translation_ldu())
         return np.concatenate(out) if out else np.zeros((0, 3))
-
-
-def _box_corners(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
-    return np.array(
-        [[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])]
-    )
 
 
 def part_grid(part: Part, yaw: int = 0) -> np.ndarray:

@@ -6,7 +6,13 @@ import os
 import platform
 from importlib import metadata
 
-from legoeca.render.backend import ENV_VAR, SUPPORTED, is_software, probe_backends
+from legoeca.render.backend import (
+    ENV_VAR,
+    SUPPORTED,
+    choose_backend,
+    is_software,
+    probe_backends,
+)
 
 # (distribution name, label, what to do when it is missing)
 PACKAGES = (
@@ -44,14 +50,14 @@ def _backend_used(probes: dict) -> str:
     if env:
         note = "" if env in SUPPORTED and probes[env].ok else " (does not work here!)"
         return f"{env} (from {ENV_VAR}){note}"
-    egl, osmesa = probes["egl"], probes["osmesa"]
-    if egl.ok and not is_software(egl.detail):
-        return "egl (GPU)"
-    if osmesa.ok:
+    chosen = choose_backend(probes)
+    if chosen is None:
+        return "none: install one of the backends above"
+    if chosen == "osmesa":
         return "osmesa (no GPU: faster than EGL on a software rasteriser)"
-    if egl.ok:
+    if is_software(probes["egl"].detail):
         return "egl (software; OSMesa unavailable)"
-    return "none: install one of the backends above"
+    return "egl (GPU)"
 
 
 def format_doctor(rows: list[tuple[str, str]] | None = None) -> str:

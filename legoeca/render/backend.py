@@ -156,9 +156,9 @@ def is_software(renderer: str) -> bool:
     return any(word in renderer.lower() for word in SOFTWARE_RENDERERS)
 
 
-def _best_working_backend() -> str:
-    """EGL on a real GPU; otherwise OSMesa if it works (faster on CPU); else software EGL."""
-    probes = probe_backends(("egl", "osmesa"))
+def choose_backend(probes: dict[str, Probe]) -> str | None:
+    """The rule: EGL on a real GPU; otherwise OSMesa if it works (faster on CPU); else software
+    EGL; None if neither works."""
     egl, osmesa = probes["egl"], probes["osmesa"]
     if egl.ok and not is_software(egl.detail):
         return "egl"
@@ -166,6 +166,16 @@ def _best_working_backend() -> str:
         return "osmesa"
     if egl.ok:
         return "egl"
+    return None
+
+
+def _best_working_backend() -> str:
+    """The backend `choose_backend` picks from fresh probes; RuntimeError if none works."""
+    probes = probe_backends(("egl", "osmesa"))
+    chosen = choose_backend(probes)
+    if chosen:
+        return chosen
+    egl, osmesa = probes["egl"], probes["osmesa"]
     raise RuntimeError(
         f"no offscreen OpenGL backend works here; egl: {egl.hint}; osmesa: {osmesa.hint}"
     )

@@ -17,31 +17,26 @@ The final summary extrapolates the run's own examples per manual to 1429 manuals
 from __future__ import annotations
 
 import contextlib
-import importlib
 import json
 import math
 import os
 import sys
 import threading
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
 
-import numpy as np
-
-from .assemblers.base import StepInput, StepPart
-from .assembly import STATUSES, Assembly, Placement, Pose
+from .assembly import STATUSES, Assembly
 from .errors import UserError
 from .labels import dedupe, match_and_label
 from .manual import ManualConfig, generate_manual
 from .noise import NoiseConfig, apply_noise
-from .parts import Catalog, default_catalog
+from .seeds import DEFAULT_SPLITS, copies_rng, manual_seed, noise_rng, split_of
 from .shards.manifest import Manifest, ShardEntry, legoeca_version, read_manifest
 from .shards.schema import (
     MANIFEST,
     SHARD_PATTERN,
-    SPLITS,
     TEMP_SUFFIX,
     ExampleRecord,
     ManualRecord,
@@ -50,9 +45,10 @@ from .shards.schema import (
     pack_occupancy,
 )
 from .shards.writer import ShardWriter, sha256_file
+from .step import Prediction, assemble, listed_parts
+from .tools import Tools, open_tools
 
 PAPER_MANUALS = 1429
-_SPLIT_TAG, _NOISE_TAG, _COPIES_TAG = 0x5B17, 0x9015E, 0xC0B1E5
 
 
 @dataclass(frozen=True)
@@ -64,9 +60,9 @@ class GenerateConfig:
     shard_size: int = 16
     noise: NoiseConfig = field(default_factory=NoiseConfig)
     manual: ManualConfig = field(default_factory=ManualConfig)
-    splits: tuple[float, float, float] = (0.8, 0.1, 0.1)  # train / val / test, by manual
+    splits: tuple[float, float, float] = DEFAULT_SPLITS  # train / val / test, by manual
     part_crop: int = 128  # side of each part image, pixels
-    assembler: str = "default"  # "default" or "module:factory", factory(renderer) -> Assembler
+    assembler: str = "default"  # a plug-in spec (legoeca.plugins): name, module:attr, entry point
     workers: int = 1
     backend: str | None = None  # offscreen GL backend; None = automatic
 
@@ -122,25 +118,6 @@ class GenerateConfig:
         return cls(**d)
 
 
-# ---------------------------------------------------------------------- seeds
-def manual_seed(master_seed: int, index: int) -> int:
-    """The seed of manual `index`: a SeedSequence of (master seed, index), as a 63-bit int."""
-    hi, lo = np.random.SeedSequence([master_seed, index]).generate_state(2, np.uint32)
-    return int((int(hi) << 32 | int(lo)) >> 1)
-
-
-def split_of(seed: int, fractions: tuple[float, float, float] = (0.8, 0.1, 0.1)) -> str:
-    """A manual's split, a deterministic function of its seed (splits are by manual)."""
-    u = int(np.random.SeedSequence([seed, _SPLIT_TAG]).generate_state(1)[0]) / 2.0**32
-    edges = np.cumsum(fractions)
-    return SPLITS[min(int(np.searchsorted(edges, u, side="right")), len(SPLITS) - 1)]
-
-
-def noise_rng(seed: int, step: int, copy: int) -> np.random.Generator:
-    """The generator of one noisy copy: `apply_noise(image, noise_rng(...), noise)` redraws it."""
-    return np.random.default_rng(np.random.SeedSequence([seed, step, copy, _NOISE_TAG]))
-
-
 # ---------------------------------------------------------------------- workers
 class ManualFailed(RuntimeError):
     """Generating one manual failed: names the manual and the cause (the run stops)."""
@@ -153,66 +130,22 @@ class ManualFailed(RuntimeError):
         return f"manual {self.index} (seed {self.seed}) failed: {self.cause}"
 
 
-@dataclass
-class Worker:
-    """What one process needs to make records: catalog, renderer, assembler, time spent."""
-
-    catalog: Catalog
-    renderer: object
-    assembler: object
-    timings: dict[str, float] = field(default_factory=dict)
-
-    @contextlib.contextmanager
-    def timed(self, key: str) -> Iterator[None]:
-        t0 = time.perf_counter()
-        try:
-            yield
-        finally:
-            self.timings[key] = self.timings.get(key, 0.0) + time.perf_counter() - t0
-
-
-def build_assembler(name: str, renderer):
-    """The assembler called `name`: "default", or "module:factory" with factory(renderer)."""
-    if name == "default":
-        from .assemblers.default import DefaultAssembler
-
-        return DefaultAssembler(renderer=renderer)
-    module, sep, attr = name.partition(":")
-    if not sep:
-        raise UserError(f"--assembler {name!r}: use 'default' or 'module:factory'")
-    try:
-        factory = getattr(importlib.import_module(module), attr)
-    except (ImportError, AttributeError) as exc:
-        raise UserError(f"--assembler {name!r}: cannot load it ({exc})") from None
-    return factory(renderer)
-
-
-@contextlib.contextmanager
-def open_worker(config: GenerateConfig) -> Iterator[Worker]:
-    """A renderer sized for the manual images and the configured assembler, closed after."""
-    from .render import Renderer
-
-    size = config.manual.image_size
-    with Renderer(size, size, backend=config.backend) as renderer:
-        assembler = build_assembler(config.assembler, renderer)
-        try:
-            yield Worker(default_catalog(), renderer, assembler)
-        finally:
-            close = getattr(assembler, "close", None)
-            if close is not None:
-                close()
+def open_worker(config: GenerateConfig) -> contextlib.AbstractContextManager[Tools]:
+    """The tools of one generation process: a renderer sized for the manual images and the
+    configured assembler, closed after."""
+    return open_tools(config.manual.image_size, config.assembler, backend=config.backend)
 
 
 # ---------------------------------------------------------------------- one manual
 def generate_manual_records(
-    config: GenerateConfig, index: int, worker: Worker | None = None
+    config: GenerateConfig, index: int, worker: Tools | None = None
 ) -> ManualRecord:
     """All records of manual `index`: a pure function of (config, index). `worker` only saves
     building a renderer and assembler per call."""
     if worker is None:
         with open_worker(config) as w:
             return generate_manual_records(config, index, w)
-    from .scene import scene_items, step_images
+    from .scene import step_images
 
     cat, renderer = worker.catalog, worker.renderer
     seed = manual_seed(config.seed, index)
@@ -225,17 +158,13 @@ def generate_manual_records(
     steps = []
     for k, step in enumerate(manual.steps):
         truth = step.parts
-        listed = tuple(StepPart(p.part_id, p.color) for p in truth)
-        n_copies = config.noise.sample_copies(
-            np.random.default_rng(np.random.SeedSequence([seed, k, _COPIES_TAG]))
-        )
+        listed = listed_parts(truth)
+        n_copies = config.noise.sample_copies(copies_rng(seed, k))
         answers, noises = [], []
         for c in range(n_copies):
             noisy, params = apply_noise(images[k], noise_rng(seed, k, c), config.noise)
             with worker.timed("assemble"):
-                poses = worker.assembler.assemble(StepInput(noisy, shape.copy(), listed, camera))
-            _check_answer(poses, len(truth))
-            answers.append(list(poses))
+                answers.append(assemble(worker, noisy, shape, listed, camera))
             noises.append(params)
         with worker.timed("label"):
             ids = [p.part_id for p in truth]
@@ -244,23 +173,12 @@ def generate_manual_records(
             before = pack_occupancy(shape.grid)
         examples = []
         for c, labels in zip(keep, labelled, strict=True):
-            predicted = [
-                Placement(p.part_id, pose, p.color)
-                for p, pose in zip(truth, answers[c], strict=True)
-            ]
+            pred = Prediction(worker, camera, shape, listed, answers[c])
             with worker.timed("render"):
-                render = renderer.render(
-                    scene_items(shape.placements + predicted, cat), camera, masks=False, depth=False
-                ).color
-                crops = [
-                    renderer.render_part(item, camera, crop=config.part_crop).color
-                    for item in scene_items(predicted, cat)
-                ]
+                render = pred.render()
+                crops = pred.part_images(crop=config.part_crop)
             with worker.timed("label"):
-                after = shape.copy()
-                for p in predicted:
-                    after.add(p, check=False)
-                occ_after = pack_occupancy(after.grid)
+                occ_after = pack_occupancy(pred.shape_after.grid)
             parts = [
                 PartRecord(
                     p.part_id,
@@ -288,12 +206,6 @@ def generate_manual_records(
         for p in truth:
             shape.add(p, check=False)
     return ManualRecord(index, seed, split_of(seed, config.splits), manual.to_json(), steps)
-
-
-def _check_answer(poses, n: int) -> None:
-    """The assembler must answer one Pose per listed part."""
-    if len(poses) != n or not all(isinstance(p, Pose) for p in poses):
-        raise ValueError(f"the assembler answered {poses!r} for {n} parts")
 
 
 # ---------------------------------------------------------------------- one shard

@@ -17,6 +17,7 @@ from .assembly import Assembly, Placement, Pose
 from .camera import Camera
 from .colors import LDRAW_COLORS
 from .parts import Catalog, default_catalog
+from .seeds import manual_layout_rng
 from .visibility import view_basis, visible_shares
 
 # Relative frequency of each kind among the parts a step adds (base plates excluded).
@@ -124,7 +125,7 @@ class _Sampler:
     """Draws parts, colours and placements for one manual from one seeded generator."""
 
     def __init__(self, seed: int, config: ManualConfig, catalog: Catalog) -> None:
-        self.rng = np.random.default_rng(np.random.SeedSequence([seed, 0x1E60]))
+        self.rng = manual_layout_rng(seed)
         self.cfg = config
         self.catalog = catalog
         self.pool = [

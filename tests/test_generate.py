@@ -22,14 +22,12 @@ from legoeca.generate import (
     GenerateConfig,
     ManualFailed,
     generate_manual_records,
-    manual_seed,
-    noise_rng,
     run_generate,
-    split_of,
 )
 from legoeca.manual import ManualConfig, generate_manual
 from legoeca.noise import NoiseConfig, apply_noise
 from legoeca.parts import default_catalog
+from legoeca.seeds import manual_seed, noise_rng, split_of
 from legoeca.shards import open_dataset, validate
 
 HERE = Path(__file__).resolve().parent
@@ -41,8 +39,8 @@ class RandomAssembler:
 
     name = "random-test"
 
-    def __init__(self, renderer) -> None:
-        self.renderer = renderer
+    def __init__(self, env) -> None:
+        self.renderer = env.renderer
 
     def assemble(self, step):
         rng = np.random.default_rng(zlib.crc32(step.image.tobytes()) % 3)

@@ -12,12 +12,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..assembly import GRID_SHAPE, STATUSES, Placement, Pose
+from ..seeds import SPLITS as SPLITS
 
 SCHEMA_VERSION = 1
 SHARD_PATTERN = "shard-{:05d}.h5"
 MANIFEST = "manifest.json"
 TEMP_SUFFIX = ".tmp"
-SPLITS = ("train", "val", "test")
 PACKED_OCCUPANCY = int(np.prod(GRID_SHAPE)) // 8  # bytes of one np.packbits'd 130³ grid
 GZIP_LEVEL = 4  # HDF5 deflate level for images and voxels (docs/SHARDS.md: measured)
 

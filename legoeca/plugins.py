@@ -1,0 +1,158 @@
+"""The one loader of assemblers and correctors: built-in names, ``module:attr``, entry points.
+
+A spec is resolved, in this order, as
+
+1. a built-in name of its kind (``default`` for assemblers; see ``legoeca-bench list``);
+2. ``module:attr`` (``attr`` may be dotted): an importable object;
+3. the name of an entry point in the kind's group (``legoeca.assemblers``,
+   ``legoeca.correctors``) of an installed package.
+
+One calling convention (docs/ARCHITECTURE.md, "Plug-ins"): the object found is either a
+factory called with one :class:`PluginEnv` (a class whose ``__init__`` takes the env works),
+or a ready instance (anything with the kind's method that is not a class). So an assembler
+that works in ``legoeca generate --assembler`` works in ``legoeca-bench --assembler`` too.
+Specs, not objects, travel to parallel workers, which resolve them again, so plug-ins need
+not be picklable. Every failure is a one-line error naming the kind and the spec.
+"""
+
+from __future__ import annotations
+
+import importlib
+import importlib.metadata
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+from .errors import UserError
+from .parts import Catalog
+
+
+@dataclass(frozen=True)
+class PluginEnv:
+    """What a plug-in gets when it is built: a renderer sized like the manual images (``None``
+    in some tests), the part catalog and that image size. No data, no ground truth."""
+
+    renderer: Any
+    catalog: Catalog
+    image_size: int
+
+
+@dataclass(frozen=True)
+class Builtin:
+    """A built-in plug-in: where its factory lives and one line saying what it is for."""
+
+    target: str
+    summary: str
+
+
+@dataclass(frozen=True)
+class Kind:
+    """A kind of plug-in: how messages name it (the option that takes it), its entry-point
+    group, required method, built-ins, and the error class its failures raise."""
+
+    what: str
+    group: str
+    method: str
+    builtins: Mapping[str, Builtin]
+    error: type[UserError] = UserError
+
+
+def default_assembler(env: PluginEnv) -> Any:
+    """The built-in training-free assembler (docs/ASSEMBLER.md), drawing with the env's
+    renderer."""
+    from .assemblers.default import DefaultAssembler
+
+    return DefaultAssembler(renderer=env.renderer)
+
+
+ASSEMBLERS = Kind(
+    "--assembler",
+    "legoeca.assemblers",
+    "assemble",
+    {
+        "default": Builtin(
+            "legoeca.plugins:default_assembler",
+            "training-free: template matching on the noisy image, then stud lifting",
+        )
+    },
+)
+
+
+def entry_points(kind: Kind) -> dict[str, importlib.metadata.EntryPoint]:
+    """Installed plug-ins of a kind (its entry-point group), by name."""
+    return {ep.name: ep for ep in importlib.metadata.entry_points(group=kind.group)}
+
+
+def known_names(kind: Kind) -> list[str]:
+    """Built-in names first, then the installed plug-ins, for messages and listings."""
+    return list(kind.builtins) + sorted(set(entry_points(kind)) - set(kind.builtins))
+
+
+def describe(kind: Kind) -> list[tuple[str, str]]:
+    """(name, one-line summary) of every known plug-in of a kind."""
+    rows = [(name, b.summary) for name, b in kind.builtins.items()]
+    for name, ep in sorted(entry_points(kind).items()):
+        if name not in kind.builtins:
+            rows.append((name, f"plug-in {ep.value}"))
+    return rows
+
+
+def load_object(kind: Kind, target: str) -> Any:
+    """Import ``module:attr`` (dotted attr allowed); a failure is a one-line error."""
+    module_name, _, attr = target.partition(":")
+    if not module_name or not attr:
+        raise kind.error(f"{kind.what} {target!r}: expected module:attr")
+    try:
+        obj: Any = importlib.import_module(module_name)
+    except ImportError as exc:
+        raise kind.error(f"{kind.what} {target!r}: cannot import {module_name!r} ({exc})") from exc
+    for piece in attr.split("."):
+        try:
+            obj = getattr(obj, piece)
+        except AttributeError:
+            raise kind.error(f"{kind.what} {target!r}: {module_name} has no {attr!r}") from None
+    return obj
+
+
+def find(kind: Kind, spec: str) -> Any:
+    """The factory or instance a spec names; an unknown name lists the known ones."""
+    if spec in kind.builtins:
+        return load_object(kind, kind.builtins[spec].target)
+    if ":" in spec:
+        return load_object(kind, spec)
+    eps = entry_points(kind)
+    if spec in eps:
+        try:
+            return eps[spec].load()
+        except Exception as exc:
+            raise kind.error(
+                f"{kind.what} {spec!r}: its entry point failed to load ({exc})"
+            ) from exc
+    raise kind.error(
+        f"unknown {kind.what} {spec!r}; known: {', '.join(known_names(kind))} (or module:attr)"
+    )
+
+
+def build(kind: Kind, spec: Any, env: PluginEnv) -> Any:
+    """The plug-in a spec names (or ``spec`` itself when it is already a factory or an
+    instance), built with ``factory(env)`` and checked to have the kind's method."""
+    obj = find(kind, spec) if isinstance(spec, str) else spec
+    label = spec if isinstance(spec, str) else getattr(obj, "__name__", type(obj).__name__)
+    if isinstance(obj, type) or not hasattr(obj, kind.method):
+        if not callable(obj):
+            raise kind.error(f"{kind.what} {label!r} is neither a factory nor an instance")
+        try:
+            obj = obj(env)
+        except Exception as exc:
+            raise kind.error(
+                f"{kind.what} {label!r}: factory(env) failed ({type(exc).__name__}: {exc})"
+            ) from exc
+    if not callable(getattr(obj, kind.method, None)):
+        raise kind.error(f"{kind.what} {label!r} has no {kind.method}() method")
+    return obj
+
+
+def name_of(plugin: Any) -> str:
+    """The name a plug-in calls itself (its ``name``), else its class name, for messages."""
+    name = getattr(plugin, "name", None)
+    return name if isinstance(name, str) else type(plugin).__name__

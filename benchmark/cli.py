@@ -1,6 +1,6 @@
 """`legoeca-bench …`: score a corrector on setwise sequential assembly (run, list, score).
 
-Each command is a thin wrapper over :mod:`benchmark.protocol`, :mod:`benchmark.metrics` and
+Each command is a thin wrapper over :mod:`benchmark.runner`, :mod:`benchmark.metrics` and
 :mod:`benchmark.report`. User mistakes print one line ``Error: …`` and exit with status 2.
 """
 
@@ -73,7 +73,7 @@ def list_cmd() -> None:
     "--assembler",
     default="default",
     show_default=True,
-    help="Assembler: `default` or module:attr (a factory taking renderer=).",
+    help="Assembler: `default`, module:attr or an entry point (factory(env), as in generate).",
 )
 @click.option(
     "--noise",
@@ -146,11 +146,15 @@ def run(
     progress: bool,
 ) -> None:
     """Run corrector MODEL (a name from `list`, or module:attr) on the test manuals."""
-    from benchmark.protocol import BenchConfig, dataset_manuals, generated_manuals, run_benchmark
-    from benchmark.registry import find_corrector
+    from benchmark.config import BenchConfig
+    from benchmark.registry import ASSEMBLERS, CORRECTORS
+    from benchmark.runner import run_benchmark
+    from benchmark.sources import dataset_manuals, generated_manuals
     from legoeca.manual import ManualConfig
+    from legoeca.plugins import find
 
-    find_corrector(model)  # an unknown name fails here, before any work
+    find(CORRECTORS, model)  # an unknown name fails here, before any work
+    find(ASSEMBLERS, assembler)
     if data is not None and n_manuals is not None:
         raise BenchError("give either --data DIR or --manuals N, not both")
     config = BenchConfig(
@@ -228,8 +232,7 @@ def write_run_outputs(
 ) -> str:
     """Write results.json, per_part.csv, per_manual.csv, confusion.png and the step pictures
     into `out`; return the text to print (the Table 1 table and where things went)."""
-    from benchmark.metrics import METRICS_VERSION, confusion
-    from benchmark.protocol import manual_id, run_metrics, with_image_size
+    from benchmark.metrics import METRICS_VERSION, confusion, invalid_corrected_share
     from benchmark.report import (
         collect_versions,
         format_table,
@@ -238,6 +241,8 @@ def write_run_outputs(
         plot_confusion,
         write_results_json,
     )
+    from benchmark.runner import run_metrics
+    from benchmark.sources import manual_id, with_image_size
 
     out.mkdir(parents=True, exist_ok=True)
     df, metrics = run_metrics(results)
@@ -246,6 +251,7 @@ def write_run_outputs(
         **config.to_dict(),
         "source": source,
         "ground_truth_used": gt_used,
+        "invalid_corrected_share": invalid_corrected_share(df),
         "manuals": len(results),
         "steps": int(df.groupby(["manual", "step"]).ngroups),
         "parts": len(df),
@@ -262,7 +268,7 @@ def write_run_outputs(
         METRICS_VERSION,
     )
     df.to_csv(out / "per_part.csv", index=False)
-    per_manual = per_manual_table(df.assign(asm_correct=df["alone_correct"]))
+    per_manual = per_manual_table(df)
     by_id = {r.manual: r for r in results}
     per_manual["asm_cd"] = [by_id[m].cd["assembler"] for m in per_manual["manual"]]
     per_manual["cor_cd"] = [by_id[m].cd["corrected"] for m in per_manual["manual"]]

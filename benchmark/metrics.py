@@ -267,18 +267,21 @@ def confusion(df: pd.DataFrame) -> pd.DataFrame:
     )
 
 
-def score(df: pd.DataFrame, cd: dict | None = None) -> dict:
+def score(df: pd.DataFrame, cd: dict | None = None, columns: dict | None = None) -> dict:
     """All Table 1 metrics for the assembler alone and after correction.
 
     Returns ``{"assembler": M, "corrected": M}`` with M = ``{"component_acc", "step_acc",
-    "mtc", "cr", "mpr", "cd"}``. Choices: the assembler row scores ``asm_correct`` and the
-    corrected row ``cor_correct``; CR and MPR compare the two, so they are ``None`` for the
-    assembler row (the paper prints "--"); ``cd`` comes from the optional ``cd`` dict
-    ``{"assembler": float, "corrected": float}`` because the Chamfer distance needs the 3-D
-    shapes and is computed elsewhere, else ``None``.
+    "mtc", "cr", "mpr", "cd"}``. Choices: each row scores its column of ``columns`` (default:
+    the assembler row ``asm_correct``, the corrected row ``cor_correct``); CR and MPR always
+    compare ``cor_correct`` with ``asm_correct`` (the poses the corrector was shown), so they
+    are ``None`` for the assembler row (the paper prints "--"); ``cd`` comes from the optional
+    ``cd`` dict ``{"assembler": float, "corrected": float}`` because the Chamfer distance needs
+    the 3-D shapes and is computed elsewhere, else ``None``.
     """
+    columns = columns or {"assembler": "asm_correct", "corrected": "cor_correct"}
     rows = {}
-    for key, col in (("assembler", "asm_correct"), ("corrected", "cor_correct")):
+    for key in ("assembler", "corrected"):
+        col = columns[key]
         _require(df, [col])
         cd_value = None if cd is None else cd.get(key)
         rows[key] = {
@@ -295,19 +298,25 @@ def score(df: pd.DataFrame, cd: dict | None = None) -> dict:
 
 
 def score_setwise(df: pd.DataFrame, cd: dict | None = None) -> dict:
-    """Table 1 rows of a setwise benchmark run: like :func:`score`, but the assembler row
-    comes from the assembler-alone chain when the table has its ``alone_correct`` column.
+    """Table 1 rows of a setwise benchmark run: :func:`score` with each row scored by the
+    chain :mod:`benchmark.chains` declares for it (the assembler row: the assembler-alone
+    chain ``alone_correct``, the paper's "MEPNet" row, when the table has it).
 
     In the setwise protocol the assembler's poses inside the corrected chain (``asm_correct``,
     what the corrector was shown; CR and MPR compare against them) differ from a chain where
-    nobody corrects (``alone_correct``, the paper's "MEPNet" row). Without that column this
-    is :func:`score`.
+    nobody corrects. Without an ``alone_correct`` column this is :func:`score`.
     """
-    rows = score(df, cd)
-    if "alone_correct" in df.columns:
-        alone = df.assign(asm_correct=df["alone_correct"])
-        rows["assembler"] = score(alone, cd)["assembler"]
-    return rows
+    from benchmark.chains import row_columns
+
+    return score(df, cd, row_columns(df.columns))
+
+
+def invalid_corrected_share(df: pd.DataFrame) -> float | None:
+    """Share of corrected poses that are not valid placements on the predicted shape they were
+    added to (``cor_valid == 0``); ``None`` for a table without that column or without rows."""
+    if "cor_valid" not in df.columns or df.empty:
+        return None
+    return float(1.0 - _binary(df["cor_valid"], "cor_valid").mean())
 
 
 # --------------------------------------------------------------------------- per_part.csv

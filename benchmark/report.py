@@ -230,8 +230,13 @@ def per_manual_table(df: pd.DataFrame) -> pd.DataFrame:
     correction), to see which manuals drive the totals.
 
     Values are fractions in [0, 1], computed with the same functions as the totals; per manual
-    MTC equals 1 - step accuracy. Rows are sorted by manual.
+    MTC equals 1 - step accuracy. Rows are sorted by manual. The ``asm_*`` columns score the
+    assembler row's chain (:func:`benchmark.chains.row_columns`), the ``cor_*`` ones the
+    corrected row's.
     """
+    from benchmark.chains import row_columns
+
+    rows = row_columns(df.columns)
     records = []
     for manual, part_rows in df.groupby("manual", sort=True):
         rec: dict[str, Any] = {
@@ -239,7 +244,7 @@ def per_manual_table(df: pd.DataFrame) -> pd.DataFrame:
             "steps": int(part_rows[["manual", "step"]].drop_duplicates().shape[0]),
             "parts": int(len(part_rows)),
         }
-        for prefix, col in (("asm", "asm_correct"), ("cor", "cor_correct")):
+        for prefix, col in (("asm", rows["assembler"]), ("cor", rows["corrected"])):
             rec[f"{prefix}_component_acc"] = component_accuracy(part_rows[col])
             rec[f"{prefix}_step_acc"] = step_accuracy(part_rows, col)
             rec[f"{prefix}_mtc"] = mtc(part_rows, col)

@@ -15,7 +15,9 @@ import argparse
 import os
 import time
 
-from benchmark.protocol import BenchConfig, generated_manuals, run_benchmark
+from benchmark.config import BenchConfig
+from benchmark.runner import run_benchmark
+from benchmark.sources import generated_manuals
 from legoeca.manual import ManualConfig
 
 TARGET_S = 15 * 60

@@ -13,7 +13,9 @@ from benchmark import registry
 from benchmark.correctors.base import CorrectorEnv, StepView, ViewPart
 from benchmark.correctors.random_ import RandomCorrector
 from benchmark.errors import BenchError
-from benchmark.protocol import generated_manuals
+from benchmark.runner import build_corrector
+from benchmark.sources import generated_manuals
+from legoeca import plugins
 from legoeca.assembly import Assembly, Pose
 from legoeca.parts import default_catalog
 
@@ -37,30 +39,30 @@ def env() -> CorrectorEnv:
 
 def test_unknown_name_lists_the_known_ones():
     with pytest.raises(BenchError) as err:
-        registry.find_corrector("nope")
+        plugins.find(registry.CORRECTORS, "nope")
     for name in ("identity", "random", "oracle", "render-compare"):
         assert name in str(err.value)
 
 
 def test_builtins_and_module_attr_resolve():
     for name in ("identity", "random", "oracle"):
-        assert registry.build_corrector(name, env()).name == name
-    assert registry.build_corrector("test_correctors:Plugin", env()).name == "plugin"
+        assert build_corrector(name, env()).name == name
+    assert build_corrector("test_correctors:Plugin", env()).name == "plugin"
     with pytest.raises(BenchError, match="no 'Nope'"):
-        registry.find_corrector("test_correctors:Nope")
+        plugins.find(registry.CORRECTORS, "test_correctors:Nope")
     with pytest.raises(BenchError, match="cannot import"):
-        registry.find_corrector("no_such_module_xyz:Thing")
+        plugins.find(registry.CORRECTORS, "no_such_module_xyz:Thing")
 
 
 def test_entry_points_are_found(monkeypatch):
-    ep = importlib.metadata.EntryPoint("mine", "test_correctors:Plugin", registry.ENTRY_POINT_GROUP)
+    ep = importlib.metadata.EntryPoint("mine", "test_correctors:Plugin", registry.CORRECTORS.group)
 
     def fake(group=None):
-        return [ep] if group == registry.ENTRY_POINT_GROUP else []
+        return [ep] if group == registry.CORRECTORS.group else []
 
     monkeypatch.setattr(importlib.metadata, "entry_points", fake)
-    assert "mine" in registry.known_names()
-    assert registry.build_corrector("mine", env()).name == "plugin"
+    assert "mine" in plugins.known_names(registry.CORRECTORS)
+    assert build_corrector("mine", env()).name == "plugin"
     assert ("mine", "plug-in test_correctors:Plugin") in registry.describe()
 
 
@@ -72,7 +74,7 @@ class Greedy(Plugin):
 
 def test_unknown_optional_input_is_refused():
     with pytest.raises(BenchError, match="ground_truth"):
-        registry.build_corrector("test_correctors:Greedy", env())
+        build_corrector("test_correctors:Greedy", env())
 
 
 def test_random_is_seeded():

@@ -9,20 +9,16 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from benchmark.config import BenchConfig
 from benchmark.correctors.base import StepView
 from benchmark.errors import BenchError
 from benchmark.metrics import chamfer_distance, chamfer_distance_twins
-from benchmark.protocol import (
-    BENCH_SEED_BASE,
-    BenchConfig,
-    bench_manual_seeds,
-    generated_manuals,
-    run_benchmark,
-    run_metrics,
-)
+from benchmark.runner import run_benchmark, run_metrics
+from benchmark.sources import generated_manuals
 from legoeca.assembly import Placement, Pose
 from legoeca.manual import Manual, ManualConfig
 from legoeca.scene import scene_items
+from legoeca.seeds import BENCH_SEED_BASE, bench_manual_seeds, split_of
 
 TINY = ManualConfig(min_steps=3, max_steps=4)
 SIZE = 128
@@ -86,10 +82,11 @@ class Inspector:
     needs = frozenset({"assembly_image", "part_images", "voxels"})
 
     def __init__(self, manuals: list[Manual], renderer) -> None:
-        self.manuals = {str(m.seed): m for m in manuals}
+        self.manuals = manuals
         self.renderer = renderer
         self.views = 0
         self.history_differed = 0
+        self.ids: dict[str, int] = {}
 
     def correct(self, view: StepView):
         allowed = {
@@ -105,7 +102,15 @@ class Inspector:
             "voxels",
         }
         assert {f.name for f in dataclasses.fields(view)} == allowed
-        manual = self.manuals[view.manual]
+        # the manual is named by an opaque id, not its seed (found here by its camera)
+        manual = next(
+            m
+            for m in self.manuals
+            if m.camera.target == view.camera.target
+            and m.camera.half_extent == view.camera.half_extent
+        )
+        assert str(manual.seed) not in view.manual and view.manual not in str(manual.seed)
+        assert self.ids.setdefault(view.manual, manual.seed) == manual.seed
         truth = manual.steps[view.step].parts
         cam = dataclasses.replace(manual.camera, width=SIZE, height=SIZE)
         # the manual image is the clean render of the true model after the step
@@ -207,14 +212,12 @@ def test_results_do_not_depend_on_worker_count(manuals):
 
 
 def test_bench_seeds_are_disjoint_from_training_seeds():
-    from legoeca.generate import split_of
-
     seeds = bench_manual_seeds(5, 2)
     assert min(seeds) >= BENCH_SEED_BASE
     assert all(split_of(s) == "test" for s in seeds)
     assert len(set(seeds) | set(bench_manual_seeds(5, 3))) == 10
     with pytest.raises(BenchError):
-        bench_manual_seeds(0, 0)
+        generated_manuals(0, 0)
 
 
 def test_chamfer_twins_is_exact():

@@ -28,7 +28,7 @@ class RandomCorrector:
         rng = np.random.default_rng(view.seed)
         out: list[Decision] = []
         for part in view.parts:
-            if part.pose is None or rng.random() < self.p_keep:
+            if rng.random() < self.p_keep:
                 out.append(("correct", part.pose))
                 continue
             status = ("position", "rotation", "both")[int(rng.integers(3))]

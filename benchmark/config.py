@@ -1,0 +1,42 @@
+"""The options of one benchmark run, checked when it is made."""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+from benchmark.errors import BenchError
+from legoeca.noise import NoiseConfig
+
+CORRECTOR_VIEWS = ("clean", "noisy")
+
+
+@dataclass(frozen=True)
+class BenchConfig:
+    """One benchmark run: which corrector and assembler, the noise, the view, the sizes, the
+    seed and the worker count (the worker count never changes a result)."""
+
+    corrector: str
+    assembler: str = "default"
+    noise: str = "gaussian"
+    corrector_view: str = "clean"
+    image_size: int = 512
+    points_per_part: int = 10_000
+    seed: int = 0
+    workers: int = 1
+
+    def __post_init__(self) -> None:
+        if self.corrector_view not in CORRECTOR_VIEWS:
+            raise BenchError(
+                f"corrector view {self.corrector_view!r} is not one of {', '.join(CORRECTOR_VIEWS)}"
+            )
+        if self.image_size < 16:
+            raise BenchError(f"image size {self.image_size} is too small (at least 16)")
+        if self.points_per_part < 1:
+            raise BenchError(f"points per part must be at least 1, got {self.points_per_part}")
+        if self.workers < 1:
+            raise BenchError(f"workers must be at least 1, got {self.workers}")
+        NoiseConfig.parse(self.noise)  # fail early, in the main process, on a bad --noise
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)

@@ -1,0 +1,181 @@
+"""Many manuals: build each process's tools and corrector, run the manuals (in parallel over
+``config.workers`` processes), and gather the per-part table and Table 1 metrics."""
+
+from __future__ import annotations
+
+import contextlib
+import math
+from collections.abc import Callable, Iterable, Iterator
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from benchmark.config import BenchConfig
+from benchmark.correctors.base import OPTIONAL_INPUTS, Corrector, CorrectorEnv
+from benchmark.errors import BenchError
+from benchmark.metrics import PER_PART_COLUMNS, score_setwise
+from benchmark.registry import CORRECTORS
+from benchmark.setwise import ManualResult, run_manual
+from legoeca import plugins
+from legoeca.manual import Manual
+from legoeca.parts import default_catalog
+from legoeca.tools import open_tools
+
+RendererFactory = Callable[[int], Any]
+
+
+def build_corrector(spec: Any, env: CorrectorEnv) -> Corrector:
+    """Resolve a corrector spec (or take a factory or instance), build it with ``factory(env)``
+    and check it has what the protocol needs: a ``name`` and known ``needs``."""
+    corrector = plugins.build(CORRECTORS, spec, env)
+    label = spec if isinstance(spec, str) else plugins.name_of(corrector)
+    if not isinstance(getattr(corrector, "name", None), str):
+        raise BenchError(f"corrector {label!r} has no name")
+    needs = frozenset(getattr(corrector, "needs", frozenset()))
+    unknown = needs - OPTIONAL_INPUTS
+    if unknown:
+        raise BenchError(
+            f"corrector {label!r} needs {sorted(unknown)}, not among {sorted(OPTIONAL_INPUTS)}"
+        )
+    return corrector
+
+
+@contextlib.contextmanager
+def open_corrector(
+    config: BenchConfig, renderer_factory: RendererFactory | None = None
+) -> Iterator[Corrector]:
+    """The ONE place a run's corrector is made. In this process, it gets a renderer of its own
+    (never the one that drew the ground truth); a sandbox replaces this function's body."""
+    size = config.image_size
+    if renderer_factory is None:
+        from legoeca.render import Renderer
+
+        renderer = Renderer(size, size)
+    else:
+        renderer = renderer_factory(size)
+    try:
+        corrector = build_corrector(
+            config.corrector, CorrectorEnv(renderer, default_catalog(), size)
+        )
+        try:
+            yield corrector
+        finally:
+            close = getattr(corrector, "close", None)
+            if close is not None:
+                close()
+    finally:
+        close = getattr(renderer, "close", None)
+        if close is not None:
+            close()
+
+
+@contextlib.contextmanager
+def _process(
+    config: BenchConfig, assembler: Any, renderer_factory: RendererFactory | None
+) -> Iterator[Callable[[Manual], ManualResult]]:
+    """One process's tools and corrector, as a function that runs one manual."""
+    spec = config.assembler if assembler is None else assembler
+    with (
+        open_tools(config.image_size, spec, renderer_factory=renderer_factory) as tools,
+        open_corrector(config, renderer_factory) as corrector,
+    ):
+        yield lambda manual: run_manual(manual, config, tools, corrector)
+
+
+def _run_chunk(
+    manuals: list[Manual],
+    config: BenchConfig,
+    assembler: Any = None,
+    renderer_factory: RendererFactory | None = None,
+) -> list[ManualResult]:
+    """Run manuals in one process with one set of tools (a joblib task)."""
+    with _process(config, assembler, renderer_factory) as run:
+        return [run(m) for m in manuals]
+
+
+def _chunks(items: list, n_chunks: int) -> list[list]:
+    """Split a list into at most n_chunks contiguous, nearly equal runs."""
+    n_chunks = max(1, min(n_chunks, len(items)))
+    size = math.ceil(len(items) / n_chunks)
+    return [items[i : i + size] for i in range(0, len(items), size)]
+
+
+def run_benchmark(
+    manuals: Iterable[Manual],
+    config: BenchConfig,
+    *,
+    progress: bool = True,
+    assembler: Any = None,
+    renderer_factory: RendererFactory | None = None,
+) -> list[ManualResult]:
+    """Run every manual (in parallel over ``config.workers`` processes) and return the results
+    in the order of ``manuals``; the output does not depend on the worker count.
+
+    ``assembler`` (a factory called with the env, or an instance; default: the spec in
+    ``config.assembler``) and ``renderer_factory`` (image size -> renderer) are hooks for
+    tests and programs; the CLI uses the names in ``config``.
+    """
+    from tqdm import tqdm
+
+    manuals = list(manuals)
+    if not manuals:
+        raise BenchError("no manuals to run")
+    if renderer_factory is None:
+        from legoeca.render.backend import select_backend
+
+        select_backend()  # probe once here; workers inherit the choice through the environment
+    bar = tqdm(
+        total=len(manuals),
+        unit="manual",
+        desc=f"bench {config.corrector}",
+        disable=not progress,
+        dynamic_ncols=True,
+    )
+    results: list[ManualResult] = []
+    try:
+        if config.workers == 1:
+            with _process(config, assembler, renderer_factory) as run:
+                for m in manuals:
+                    results.append(run(m))
+                    bar.update(1)
+        else:
+            from joblib import Parallel, delayed
+
+            chunks = _chunks(manuals, 4 * config.workers)
+            jobs = (delayed(_run_chunk)(c, config, assembler, renderer_factory) for c in chunks)
+            for chunk_result in Parallel(n_jobs=config.workers, return_as="generator")(jobs):
+                results.extend(chunk_result)
+                bar.update(len(chunk_result))
+    finally:
+        bar.close()
+    return results
+
+
+def iter_rows(results: Iterable[ManualResult]) -> Iterator[dict]:
+    """Every part row of every manual, in run order."""
+    for r in results:
+        yield from r.rows
+
+
+def results_table(results: Iterable[ManualResult]) -> pd.DataFrame:
+    """The per-part table of a run: metrics.PER_PART_COLUMNS first, then the extra columns."""
+    df = pd.DataFrame(list(iter_rows(results)))
+    extra = [c for c in df.columns if c not in PER_PART_COLUMNS]
+    return df[PER_PART_COLUMNS + extra]
+
+
+def mean_cd(results: Iterable[ManualResult]) -> dict[str, float | None]:
+    """Chamfer distance of each row: the mean over manuals (NaN ones, empty shapes, left out)."""
+    results = list(results)
+    out: dict[str, float | None] = {}
+    for key in ("assembler", "corrected"):
+        vals = [r.cd[key] for r in results if math.isfinite(r.cd[key])]
+        out[key] = float(np.mean(vals)) if vals else None
+    return out
+
+
+def run_metrics(results: list[ManualResult]) -> tuple[pd.DataFrame, dict]:
+    """The per-part table and the Table 1 metrics of a run (assembler row: the alone chain)."""
+    df = results_table(results)
+    return df, score_setwise(df, mean_cd(results))

@@ -1,0 +1,168 @@
+"""The setwise sequential protocol of legoeca-bench, one manual at a time (docs/BENCHMARK.md).
+
+This is the part of the benchmark a reviewer must trust; it reads top to bottom. For each
+test manual the chains of :mod:`benchmark.chains` start from an empty shape and walk its
+steps in order:
+
+- step k's noisy manual image and the *corrected* history go to the assembler
+  (:func:`legoeca.step.assemble`): the ``shown`` chain, what the corrector is shown;
+- the corrector sees a :class:`StepView` of that (:mod:`benchmark.views`: clean or noisy
+  manual image, the predicted shape, the assembler's poses, an opaque manual id) and answers
+  one (status, Pose) per part, checked by :mod:`benchmark.answers`; its poses are the
+  ``corrected`` chain and are added to the corrected history;
+- the ``alone`` chain gives the assembler its own history, nobody correcting (the paper's
+  "MEPNet" row). While both histories are equal the assembler is called once for both (it
+  is a pure function of its input); they split at the first step the corrector changes.
+
+The manual image of step k is the clean render of the ground-truth model after step k (that
+is the manual); the noisy copy is drawn once per (run seed, manual, step), so all chains see
+the same noisy image. Poses go into a history as they are, unchecked
+(``Assembly.add(check=False)``): what was answered is what the shape becomes; whether each
+corrected pose was a valid placement on the corrected history is recorded (``cor_valid``).
+Each chain's poses are matched to the ground truth per part type with
+:func:`legoeca.labels.match_and_label`. The ground truth stays in this module: a corrector
+gets it only through the documented oracle channel (``correct_with_truth``).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from typing import Any
+
+from benchmark.answers import check_answer
+from benchmark.chains import ALONE, CHAINS, CORRECTED, SHOWN, Chain
+from benchmark.config import BenchConfig
+from benchmark.correctors.base import StepTruth, StepView, uses_ground_truth
+from benchmark.shape_cd import final_shape_cd
+from benchmark.sources import manual_id, with_image_size
+from benchmark.views import opaque_manual_id, step_view
+from legoeca.assembly import Assembly, Placement, Pose
+from legoeca.labels import Label, match_and_label
+from legoeca.manual import Manual
+from legoeca.noise import NoiseConfig, apply_noise
+from legoeca.plugins import name_of
+from legoeca.seeds import bench_noise_rng, corrector_seed
+from legoeca.step import Prediction, assemble, listed_parts
+from legoeca.tools import Tools
+
+
+@dataclass
+class ManualResult:
+    """What one manual produced: one row per part per step, the Chamfer distances, timing."""
+
+    manual: str
+    rows: list[dict]
+    cd: dict[str, float]
+    seconds: float
+    cpu_seconds: float
+    ground_truth_used: bool
+
+
+def run_manual(manual: Manual, config: BenchConfig, tools: Tools, corrector: Any) -> ManualResult:
+    """Walk one manual's steps through every chain; return its rows and Chamfer distances."""
+    from legoeca.scene import step_images
+
+    t0, c0 = time.perf_counter(), time.process_time()
+    manual = with_image_size(manual, config.image_size)
+    noise = NoiseConfig.parse(config.noise)
+    catalog, camera = tools.catalog, manual.camera
+    hidden_id = opaque_manual_id()  # what the corrector calls this manual
+    clean_images = list(step_images(manual, tools.renderer, catalog))
+    history = {"corrected": Assembly(catalog), "alone": Assembly(catalog)}
+    rows: list[dict] = []
+    for k, step in enumerate(manual.steps):
+        truth = step.parts
+        parts = listed_parts(truth)
+        noisy, _ = apply_noise(clean_images[k], bench_noise_rng(config.seed, manual.seed, k), noise)
+        # the assembler, on the corrected history (shown) and on its own (alone)
+        shown = Prediction(
+            tools,
+            camera,
+            history["corrected"],
+            parts,
+            assemble(tools, noisy, history["corrected"], parts, camera),
+        )
+        if history["corrected"].placements == history["alone"].placements:
+            alone_poses = shown.poses
+        else:
+            alone_poses = assemble(tools, noisy, history["alone"], parts, camera)
+        shown_labels = match_and_label(catalog, truth, shown.poses)
+        # the corrector
+        view = step_view(
+            hidden_id,
+            k,
+            clean_images[k] if config.corrector_view == "clean" else noisy,
+            camera,
+            shown,
+            corrector_seed(config.seed, manual.seed, k),
+            frozenset(getattr(corrector, "needs", frozenset())),
+        )
+        answer = _ask(corrector, view, shown_labels)
+        statuses, corrected = check_answer(answer, history["corrected"], parts, name_of(corrector))
+        labels = {
+            SHOWN: shown_labels,
+            CORRECTED: match_and_label(catalog, truth, corrected),
+            ALONE: (
+                shown_labels
+                if alone_poses is shown.poses
+                else match_and_label(catalog, truth, alone_poses)
+            ),
+        }
+        valid = _add_step(history["corrected"], truth, corrected)
+        _add_step(history["alone"], truth, alone_poses)
+        mid = manual_id(manual)
+        for i, gt in enumerate(truth):
+            rows.append(
+                _row(mid, k, i, gt, {c: labels[c][i] for c in CHAINS}, statuses[i], valid[i])
+            )
+    truth_shape = Assembly.from_placements(manual.placements, catalog, check=False)
+    cd = final_shape_cd(
+        truth_shape, history["alone"], history["corrected"], config.points_per_part, config.seed
+    )
+    return ManualResult(
+        manual_id(manual),
+        rows,
+        cd,
+        time.perf_counter() - t0,
+        time.process_time() - c0,
+        uses_ground_truth(corrector),
+    )
+
+
+def _ask(corrector: Any, view: StepView, shown_labels: list[Label]) -> Any:
+    """The corrector's raw answer; the oracle alone gets the truth, through its own channel."""
+    if uses_ground_truth(corrector):
+        truth = StepTruth(
+            tuple(lab.correct for lab in shown_labels), tuple(lab.status for lab in shown_labels)
+        )
+        return corrector.correct_with_truth(view, truth)
+    return corrector.correct(view)
+
+
+def _add_step(shape: Assembly, truth: list[Placement], poses: tuple[Pose, ...]) -> list[bool]:
+    """Add a step's poses unchecked, in order; return whether each was a valid placement."""
+    valid = []
+    for gt, pose in zip(truth, poses, strict=True):
+        valid.append(shape.check(gt.part_id, pose) is None)
+        shape.add(Placement(gt.part_id, pose, gt.color), check=False)
+    return valid
+
+
+def _row(
+    mid: str, k: int, i: int, gt: Placement, labels: dict[Chain, Label], pred: str, valid: bool
+) -> dict:
+    """One per_part.csv row: the part, its matched true pose, then each chain's columns."""
+    truth = labels[SHOWN].correct
+    row: dict[str, Any] = {"manual": mid, "step": k, "part": i, "part_id": gt.part_id}
+    row["color"] = gt.color
+    row.update({"gt_x": truth.x, "gt_y": truth.y, "gt_z": truth.z, "gt_yaw": truth.yaw})
+    for chain in CHAINS:
+        lab = labels[chain]
+        p = lab.predicted
+        values = [p.x, p.y, p.z, p.yaw, lab.status, int(lab.status == "correct")]
+        if chain.records_validity:
+            values.append(int(valid))
+        row.update(zip(chain.columns, values, strict=True))
+    row["pred_status"] = pred
+    return row

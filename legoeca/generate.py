@@ -1,12 +1,12 @@
 """Generate LEGO-ECA: manuals -> noisy step images -> assembler poses -> labels -> shards.
 
 `generate_manual_records(config, index)` is a pure function of (config, index): the manual
-seed comes from the master seed and the index through `numpy.random.SeedSequence`, and every
-random draw after it is seeded from the manual seed. `run_generate` writes shards of
-`shard_size` manuals in parallel (joblib/loky; each task builds its own renderer and assembler
-and is the one writer of its shard), so the bytes of every shard depend on the seed and the
-config only, never on the worker count. A rerun keeps the shards whose checksum matches the
-manifest and redoes the others.
+seed comes from the master seed and the index, and every random draw after it is seeded from
+the manual seed (all through `legoeca.seeds`); each step goes through `legoeca.step`.
+`run_generate` writes shards of `shard_size` manuals in parallel (joblib/loky; each task
+builds its own tools, `legoeca.tools`, and is the one writer of its shard), so the bytes of
+every shard depend on the seed and the config only, never on the worker count. A rerun keeps
+the shards whose checksum matches the manifest and redoes the others.
 
 Scale: the default ManualConfig averages about 27 steps, with 3-5 (mean 4) noisy copies each,
 so 1429 manuals give about 1429 x 27 x 4 = 154k assembler answers before identical answers

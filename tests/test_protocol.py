@@ -243,3 +243,206 @@ class Short:
 
 
 SHORT = Short()
+
+
+# ------------------------------------------------------------------------- the seal
+
+
+class Recorder:
+    """Test corrector (identity) that records the manual ids and seeds it is shown."""
+
+    name = "recorder"
+    needs: frozenset[str] = frozenset()
+    ids: list[str] = []
+    seeds: list[int] = []
+
+    def __init__(self, env) -> None:
+        pass
+
+    def correct(self, view: StepView):
+        Recorder.ids.append(view.manual)
+        Recorder.seeds.append(view.seed)
+        return [("correct", p.pose) for p in view.parts]
+
+
+def test_manual_id_is_opaque_fresh_and_never_written(manuals):
+    Recorder.ids, Recorder.seeds = [], []
+    results, df, _ = run(manuals, "test_protocol:Recorder")
+    first = list(Recorder.ids)
+    per_manual = [first[i] for i in np.cumsum([0] + [len(m.steps) for m in manuals[:-1]])]
+    assert len(set(first)) == len(manuals) == len(set(per_manual))  # one id per manual
+    for mid, m in zip(per_manual, manuals, strict=True):
+        assert str(m.seed) not in mid and mid not in str(m.seed)
+    text = df.to_csv() + repr([(r.manual, r.cd) for r in results])
+    assert not any(mid in text for mid in first)  # the outputs name manuals by seed only
+    Recorder.ids = []
+    run(manuals, "test_protocol:Recorder")
+    assert not set(first) & set(Recorder.ids)  # fresh per run
+    seeds = set(Recorder.seeds)
+    assert not seeds & {m.seed for m in manuals}
+
+
+class EnvSpy:
+    """Test corrector (identity) that keeps the renderer it was lent."""
+
+    name = "env-spy"
+    needs: frozenset[str] = frozenset()
+    lent: list = []
+
+    def __init__(self, env) -> None:
+        EnvSpy.lent.append(env.renderer)
+
+    def correct(self, view: StepView):
+        return [("correct", p.pose) for p in view.parts]
+
+
+def test_corrector_gets_a_renderer_that_never_drew_the_truth(manuals):
+    from legoeca.render.renderer import Renderer
+
+    made: list = []
+
+    def factory(size: int):
+        made.append(Renderer(size, size))
+        return made[-1]
+
+    EnvSpy.lent = []
+    config = BenchConfig(corrector="test_protocol:EnvSpy", image_size=SIZE, points_per_part=5)
+    spy = PerturbingAssembler(manuals[:1])
+    run_benchmark(manuals[:1], config, progress=False, assembler=spy, renderer_factory=factory)
+    assert len(made) == 2 and len(EnvSpy.lent) == 1
+    harness = made[0]  # open_tools makes the harness's renderer first
+    assert EnvSpy.lent[0] is made[1] and EnvSpy.lent[0] is not harness
+
+
+class Vandal:
+    """Test corrector (identity) that writes into everything its view holds."""
+
+    name = "vandal"
+    needs = frozenset({"assembly_image", "part_images", "voxels"})
+
+    def __init__(self, env) -> None:
+        pass
+
+    def correct(self, view: StepView):
+        answer = [("correct", Pose(p.pose.x, p.pose.y, p.pose.z, p.pose.yaw)) for p in view.parts]
+        view.manual_image[:] = 0
+        view.assembly_image[:] = 0
+        view.voxels[0][:] = True
+        view.shape.add(Placement("3001", Pose(9, 0, 9, 0), 4), check=False)
+        for p in view.parts:
+            object.__setattr__(p.pose, "x", p.pose.x + 7)
+        return answer
+
+
+def test_writing_into_the_view_changes_nothing(manuals):
+    _, df_identity, m_identity = run(manuals, "identity")
+    _, df_vandal, m_vandal = run(manuals, "test_protocol:Vandal")
+    pd.testing.assert_frame_equal(df_identity, df_vandal)
+    assert m_identity == m_vandal
+
+
+def test_refused_answers_name_the_corrector_and_field(manuals):
+    with pytest.raises(BenchError, match=r"corrector 'off-grid': decision 0 \(\w+\): pose"):
+        run(manuals[:1], "test_protocol:OffGrid")
+
+
+class OffGrid:
+    name = "off-grid"
+    needs: frozenset[str] = frozenset()
+
+    def __init__(self, env) -> None:
+        pass
+
+    def correct(self, view):
+        return [("position", Pose(p.pose.x + 200, p.pose.y, p.pose.z, 0)) for p in view.parts]
+
+
+def test_invalid_corrected_share_counts_invalid_placements(manuals):
+    from benchmark.metrics import invalid_corrected_share
+
+    _, df, _ = run(manuals, "test_protocol:BREAKER", p_wrong=0.3)
+    share = invalid_corrected_share(df)
+    assert share == 1 - df["cor_valid"].mean() and 0 < share <= 1
+    assert invalid_corrected_share(df.drop(columns="cor_valid")) is None
+
+
+def test_per_part_columns_come_from_the_chain_table(manuals):
+    from benchmark.chains import CHAINS, row_columns
+    from benchmark.metrics import PER_PART_COLUMNS
+
+    _, df, m = run(manuals, "identity")
+    declared = {c for chain in CHAINS for c in chain.columns}
+    assert declared <= set(df.columns)
+    assert set(df.columns) - declared - set(PER_PART_COLUMNS) == {"color"}
+    assert row_columns(df.columns) == {"assembler": "alone_correct", "corrected": "cor_correct"}
+    assert row_columns(PER_PART_COLUMNS)["assembler"] == "asm_correct"
+
+
+# ------------------------------------------------------------------------- CR/MPR ties
+
+
+def _twin_manual() -> Manual:
+    """A base brick, then a step adding two identical 1x2 plates at different places."""
+    from legoeca.assembly import Assembly
+    from legoeca.camera import Camera
+
+    base = Placement("3001", Pose(0, 0, 0, 0), 4)
+    twins = [Placement("3023", Pose(-1, 3, 0.5, 1), 1), Placement("3023", Pose(1, 3, 0.5, 1), 1)]
+    shape = Assembly.from_placements([base, *twins])
+    camera = Camera.fit_points(shape.vertices_ldu(), width=SIZE, height=SIZE)
+    from legoeca.manual import Step
+
+    return Manual(2**40 + 12345, [Step([base]), Step(twins)], camera, TINY)
+
+
+WRONG = Pose(4, 3, 4, 1)
+
+
+class TwinAssembler:
+    """Step 1: part 0 wrong (off at WRONG), part 1 at part 0's true place (correct)."""
+
+    name = "twin"
+
+    def __init__(self, env) -> None:
+        pass
+
+    def assemble(self, step):
+        if len(step.shape) == 0:
+            return [Pose(0, 0, 0, 0)]
+        return [WRONG, Pose(-1, 3, 0.5, 1)]
+
+
+class PileOn:
+    """Moves the wrong part onto the place the identical part already holds correctly."""
+
+    name = "pile-on"
+    needs: frozenset[str] = frozenset()
+
+    def __init__(self, env) -> None:
+        pass
+
+    def correct(self, view):
+        if len(view.parts) == 1:
+            return [("correct", view.parts[0].pose)]
+        return [("position", view.parts[1].pose), ("correct", view.parts[1].pose)]
+
+
+def _labels_prefer() -> bool:
+    import inspect
+
+    from legoeca.labels import match_and_label
+
+    return "prefer" in inspect.signature(match_and_label).parameters
+
+
+@pytest.mark.skipif(not _labels_prefer(), reason="needs match_and_label(prefer=) (branch labels)")
+def test_piling_a_wrong_part_onto_its_twin_is_no_fix_and_no_break():
+    config = BenchConfig(corrector="test_protocol:PileOn", image_size=SIZE, points_per_part=5)
+    results = run_benchmark(
+        [_twin_manual()], config, progress=False, assembler="test_protocol:TwinAssembler"
+    )
+    df, m = run_metrics(results)
+    step = df[df.step == 1]
+    assert list(step.asm_correct) == [0, 1]
+    assert m["corrected"]["cr"] == 0.0 and m["corrected"]["mpr"] == 0.0
+    assert list(step.cor_correct) == [0, 1]  # the unchanged part stays right

@@ -3,13 +3,13 @@
 :class:`SandboxedCorrector` starts one new interpreter (``subprocess``, never ``fork``: a
 forked child would inherit the harness's memory) with a scrubbed environment, an empty
 working folder and no harness arguments. Before it imports anything of the plug-in, the child
-seals itself (Linux): new mount, pid, network and IPC namespaces, a fresh ``/proc`` that shows
-no harness process, an empty read-only tmpfs over every hidden path (the dataset and output
-folders), a private ``/dev/shm``, and then it drops its privileges (``nobody`` when started
-as root, else a nested user namespace that locks those mounts) with ``no_new_privs``. Only
-then does it build its own catalog, renderer and corrector, and serve one request at a time
-over a pipe. Where namespaces are not available it is a plain spawned process
-(``sandbox == "process"``) and a :class:`SandboxWarning` says so.
+seals itself (Linux): new mount, pid, network and IPC namespaces, a read-only file system,
+a fresh ``/proc`` that shows no harness process, an empty read-only tmpfs over every hidden
+path (the dataset and output folders), a minimal ``/dev`` without disks, and then a nested
+user namespace that locks those mounts, with ``no_new_privs``. Only then does it build its
+own catalog, renderer and corrector, and serve one request at a time over a pipe. Where
+namespaces are not available it is a plain spawned process (``sandbox == "process"``) and a
+:class:`SandboxWarning` says so.
 
 Requests carry pickled :class:`~benchmark.correctors.base.StepView` objects (the shape goes
 as its placements, rebuilt on the child's own catalog); answers come back as plain data

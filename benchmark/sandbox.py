@@ -54,7 +54,6 @@ KEEP_ENV = frozenset(
         "CUDA_VISIBLE_DEVICES",
         "OMP_NUM_THREADS",
         "MKL_NUM_THREADS",
-        "OPENBLAS_NUM_THREADS",
     }
 )
 KEEP_ENV_PREFIXES = (
@@ -66,6 +65,7 @@ KEEP_ENV_PREFIXES = (
     "__EGL_",
     "__GLX_",
     "NVIDIA_",
+    "OPENBLAS_",  # OPENBLAS_CORETYPE / _L2_SIZE keep old OpenBLAS builds correct
 )
 
 DEFAULT_TIMEOUT_S = 600.0  # one correct() call

@@ -9,12 +9,14 @@ from benchmark.errors import BenchError
 from legoeca.noise import NoiseConfig
 
 CORRECTOR_VIEWS = ("clean", "noisy")
+ISOLATIONS = ("sandbox", "in-process")
 
 
 @dataclass(frozen=True)
 class BenchConfig:
     """One benchmark run: which corrector and assembler, the noise, the view, the sizes, the
-    seed and the worker count (the worker count never changes a result)."""
+    seed, the worker count and where the corrector runs (neither of the last two changes a
+    result; ``in-process`` is for tests and debugging, it does not seal the corrector)."""
 
     corrector: str
     assembler: str = "default"
@@ -24,6 +26,7 @@ class BenchConfig:
     points_per_part: int = 10_000
     seed: int = 0
     workers: int = 1
+    isolation: str = "sandbox"
 
     def __post_init__(self) -> None:
         if self.corrector_view not in CORRECTOR_VIEWS:
@@ -34,6 +37,8 @@ class BenchConfig:
             raise BenchError(f"image size {self.image_size} is too small (at least 16)")
         if self.points_per_part < 1:
             raise BenchError(f"points per part must be at least 1, got {self.points_per_part}")
+        if self.isolation not in ISOLATIONS:
+            raise BenchError(f"isolation {self.isolation!r} is not one of {', '.join(ISOLATIONS)}")
         if self.workers < 1:
             raise BenchError(f"workers must be at least 1, got {self.workers}")
         NoiseConfig.parse(self.noise)  # fail early, in the main process, on a bad --noise

@@ -2,11 +2,15 @@
 
 Specs are resolved by :mod:`legoeca.plugins` (built-in name, ``module:attr``, entry points in
 the group ``legoeca.correctors``), with the one calling convention ``factory(env)`` shared
-with assemblers; a run builds its corrector in :func:`benchmark.runner.open_corrector`.
+with assemblers; :func:`build_corrector` builds one (in the harness, or in the sandbox's
+process), and a run gets its corrector from :func:`benchmark.runner.open_corrector`.
 """
 
 from __future__ import annotations
 
+from typing import Any
+
+from benchmark.correctors.base import OPTIONAL_INPUTS, Corrector, CorrectorEnv
 from benchmark.errors import BenchError
 from legoeca import plugins
 from legoeca.plugins import Builtin, Kind
@@ -43,3 +47,19 @@ ASSEMBLERS = plugins.ASSEMBLERS
 def describe() -> list[tuple[str, str]]:
     """(name, one-line summary) of every known corrector."""
     return plugins.describe(CORRECTORS)
+
+
+def build_corrector(spec: Any, env: CorrectorEnv) -> Corrector:
+    """Resolve a corrector spec (or take a factory or instance), build it with ``factory(env)``
+    and check it has what the protocol needs: a ``name`` and known ``needs``."""
+    corrector = plugins.build(CORRECTORS, spec, env)
+    label = spec if isinstance(spec, str) else plugins.name_of(corrector)
+    if not isinstance(getattr(corrector, "name", None), str):
+        raise BenchError(f"corrector {label!r} has no name")
+    needs = frozenset(getattr(corrector, "needs", frozenset()))
+    unknown = needs - OPTIONAL_INPUTS
+    if unknown:
+        raise BenchError(
+            f"corrector {label!r} needs {sorted(unknown)}, not among {sorted(OPTIONAL_INPUTS)}"
+        )
+    return corrector

@@ -5,19 +5,19 @@ from __future__ import annotations
 
 import contextlib
 import math
-from collections.abc import Callable, Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator, Sequence
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pandas as pd
 
 from benchmark.config import BenchConfig
-from benchmark.correctors.base import OPTIONAL_INPUTS, Corrector, CorrectorEnv
+from benchmark.correctors.base import Corrector, CorrectorEnv
 from benchmark.errors import BenchError
 from benchmark.metrics import PER_PART_COLUMNS, score_setwise
-from benchmark.registry import CORRECTORS
+from benchmark.registry import build_corrector
 from benchmark.setwise import ManualResult, run_manual
-from legoeca import plugins
 from legoeca.manual import Manual
 from legoeca.parts import default_catalog
 from legoeca.tools import open_tools
@@ -25,28 +25,25 @@ from legoeca.tools import open_tools
 RendererFactory = Callable[[int], Any]
 
 
-def build_corrector(spec: Any, env: CorrectorEnv) -> Corrector:
-    """Resolve a corrector spec (or take a factory or instance), build it with ``factory(env)``
-    and check it has what the protocol needs: a ``name`` and known ``needs``."""
-    corrector = plugins.build(CORRECTORS, spec, env)
-    label = spec if isinstance(spec, str) else plugins.name_of(corrector)
-    if not isinstance(getattr(corrector, "name", None), str):
-        raise BenchError(f"corrector {label!r} has no name")
-    needs = frozenset(getattr(corrector, "needs", frozenset()))
-    unknown = needs - OPTIONAL_INPUTS
-    if unknown:
-        raise BenchError(
-            f"corrector {label!r} needs {sorted(unknown)}, not among {sorted(OPTIONAL_INPUTS)}"
-        )
-    return corrector
-
-
 @contextlib.contextmanager
 def open_corrector(
-    config: BenchConfig, renderer_factory: RendererFactory | None = None
+    config: BenchConfig,
+    hidden_paths: Sequence[Path | str] = (),
+    renderer_factory: RendererFactory | None = None,
 ) -> Iterator[Corrector]:
-    """The ONE place a run's corrector is made. In this process, it gets a renderer of its own
-    (never the one that drew the ground truth); a sandbox replaces this function's body."""
+    """The ONE place a run's corrector is made. By default it runs in a sealed process of
+    its own (:class:`benchmark.sandbox.SandboxedCorrector`, ``hidden_paths`` covered): it
+    never holds the ground truth the harness keeps, and gets the oracle's truth only through
+    ``correct_with_truth``. ``isolation="in-process"`` (tests, debugging) builds it here,
+    with a renderer of its own that never drew the ground truth."""
+    if config.isolation == "sandbox":
+        from benchmark.sandbox import SandboxedCorrector
+
+        with SandboxedCorrector(
+            config.corrector, config.image_size, hidden_paths=hidden_paths
+        ) as corrector:
+            yield corrector
+        return
     size = config.image_size
     if renderer_factory is None:
         from legoeca.render import Renderer
@@ -72,13 +69,16 @@ def open_corrector(
 
 @contextlib.contextmanager
 def _process(
-    config: BenchConfig, assembler: Any, renderer_factory: RendererFactory | None
+    config: BenchConfig,
+    assembler: Any,
+    renderer_factory: RendererFactory | None,
+    hidden_paths: Sequence[Path | str],
 ) -> Iterator[Callable[[Manual], ManualResult]]:
     """One process's tools and corrector, as a function that runs one manual."""
     spec = config.assembler if assembler is None else assembler
     with (
         open_tools(config.image_size, spec, renderer_factory=renderer_factory) as tools,
-        open_corrector(config, renderer_factory) as corrector,
+        open_corrector(config, hidden_paths, renderer_factory) as corrector,
     ):
         yield lambda manual: run_manual(manual, config, tools, corrector)
 
@@ -88,9 +88,10 @@ def _run_chunk(
     config: BenchConfig,
     assembler: Any = None,
     renderer_factory: RendererFactory | None = None,
+    hidden_paths: Sequence[Path | str] = (),
 ) -> list[ManualResult]:
     """Run manuals in one process with one set of tools (a joblib task)."""
-    with _process(config, assembler, renderer_factory) as run:
+    with _process(config, assembler, renderer_factory, hidden_paths) as run:
         return [run(m) for m in manuals]
 
 
@@ -108,13 +109,15 @@ def run_benchmark(
     progress: bool = True,
     assembler: Any = None,
     renderer_factory: RendererFactory | None = None,
+    hidden_paths: Sequence[Path | str] = (),
 ) -> list[ManualResult]:
     """Run every manual (in parallel over ``config.workers`` processes) and return the results
     in the order of ``manuals``; the output does not depend on the worker count.
 
     ``assembler`` (a factory called with the env, or an instance; default: the spec in
     ``config.assembler``) and ``renderer_factory`` (image size -> renderer) are hooks for
-    tests and programs; the CLI uses the names in ``config``.
+    tests and programs; the CLI uses the names in ``config``. ``hidden_paths`` (the dataset
+    and output folders) are covered in the corrector's sandbox.
     """
     from tqdm import tqdm
 
@@ -135,7 +138,7 @@ def run_benchmark(
     results: list[ManualResult] = []
     try:
         if config.workers == 1:
-            with _process(config, assembler, renderer_factory) as run:
+            with _process(config, assembler, renderer_factory, hidden_paths) as run:
                 for m in manuals:
                     results.append(run(m))
                     bar.update(1)
@@ -143,7 +146,10 @@ def run_benchmark(
             from joblib import Parallel, delayed
 
             chunks = _chunks(manuals, 4 * config.workers)
-            jobs = (delayed(_run_chunk)(c, config, assembler, renderer_factory) for c in chunks)
+            jobs = (
+                delayed(_run_chunk)(c, config, assembler, renderer_factory, hidden_paths)
+                for c in chunks
+            )
             for chunk_result in Parallel(n_jobs=config.workers, return_as="generator")(jobs):
                 results.extend(chunk_result)
                 bar.update(len(chunk_result))

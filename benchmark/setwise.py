@@ -20,7 +20,10 @@ the same noisy image. Poses go into a history as they are, unchecked
 (``Assembly.add(check=False)``): what was answered is what the shape becomes; whether each
 corrected pose was a valid placement on the corrected history is recorded (``cor_valid``).
 Each chain's poses are matched to the ground truth per part type with
-:func:`legoeca.labels.match_and_label`. The ground truth stays in this module: a corrector
+:func:`legoeca.labels.match_and_label`; the corrected poses with ``prefer`` = the matches
+of the poses the corrector was shown, so where identical parts tie, a part the corrector left
+alone keeps its match (moving a wrong part onto the place its twin holds correctly is no fix
+and no break). The ground truth stays in this module: a corrector
 gets it only through the documented oracle channel (``correct_with_truth``).
 """
 
@@ -57,6 +60,7 @@ class ManualResult:
     seconds: float
     cpu_seconds: float
     ground_truth_used: bool
+    isolation: str  # how the corrector was isolated: its ``sandbox``, else "in-process"
 
 
 def run_manual(manual: Manual, config: BenchConfig, tools: Tools, corrector: Any) -> ManualResult:
@@ -102,7 +106,10 @@ def run_manual(manual: Manual, config: BenchConfig, tools: Tools, corrector: Any
         statuses, corrected = check_answer(answer, history["corrected"], parts, name_of(corrector))
         labels = {
             SHOWN: shown_labels,
-            CORRECTED: match_and_label(catalog, truth, corrected),
+            # ties keep the match the corrector was shown (docs/BENCHMARK.md, "CR and MPR")
+            CORRECTED: match_and_label(
+                catalog, truth, corrected, prefer=[lab.truth_index for lab in shown_labels]
+            ),
             ALONE: (
                 shown_labels
                 if alone_poses is shown.poses
@@ -127,6 +134,7 @@ def run_manual(manual: Manual, config: BenchConfig, tools: Tools, corrector: Any
         time.perf_counter() - t0,
         time.process_time() - c0,
         uses_ground_truth(corrector),
+        str(getattr(corrector, "sandbox", "in-process")),
     )
 
 

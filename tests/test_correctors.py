@@ -13,7 +13,7 @@ from benchmark import registry
 from benchmark.correctors.base import CorrectorEnv, StepView, ViewPart
 from benchmark.correctors.random_ import RandomCorrector
 from benchmark.errors import BenchError
-from benchmark.runner import build_corrector
+from benchmark.registry import build_corrector
 from benchmark.sources import generated_manuals
 from legoeca import plugins
 from legoeca.assembly import Assembly, Pose

@@ -152,6 +152,8 @@ def manuals() -> list[Manual]:
 
 
 def run(manuals, corrector: str, workers: int = 1, p_wrong: float = 0.5, **kw):
+    """A run in-process (so test correctors can report back), unless ``isolation`` says."""
+    kw.setdefault("isolation", "in-process")
     config = BenchConfig(
         corrector=corrector, image_size=SIZE, points_per_part=50, workers=workers, seed=3, **kw
     )
@@ -306,7 +308,9 @@ def test_corrector_gets_a_renderer_that_never_drew_the_truth(manuals):
         return made[-1]
 
     EnvSpy.lent = []
-    config = BenchConfig(corrector="test_protocol:EnvSpy", image_size=SIZE, points_per_part=5)
+    config = BenchConfig(
+        corrector="test_protocol:EnvSpy", image_size=SIZE, points_per_part=5, isolation="in-process"
+    )
     spy = PerturbingAssembler(manuals[:1])
     run_benchmark(manuals[:1], config, progress=False, assembler=spy, renderer_factory=factory)
     assert len(made) == 2 and len(EnvSpy.lent) == 1
@@ -341,9 +345,20 @@ def test_writing_into_the_view_changes_nothing(manuals):
     assert m_identity == m_vandal
 
 
+def test_sandboxed_corrector_scores_as_in_process(manuals):
+    for spec in ("random", "oracle"):
+        r_in, df_in, m_in = run(manuals[:2], spec)
+        r_box, df_box, m_box = run(manuals[:2], spec, isolation="sandbox")
+        pd.testing.assert_frame_equal(df_in, df_box)
+        assert m_in == m_box
+        assert {r.isolation for r in r_in} == {"in-process"}
+        assert {r.isolation for r in r_box} <= {"namespaces", "process"}
+        assert all(r.ground_truth_used == (spec == "oracle") for r in r_box)
+
+
 def test_refused_answers_name_the_corrector_and_field(manuals):
     with pytest.raises(BenchError, match=r"corrector 'off-grid': decision 0 \(\w+\): pose"):
-        run(manuals[:1], "test_protocol:OffGrid")
+        run(manuals[:1], "test_protocol:OffGrid", isolation="sandbox")
 
 
 class OffGrid:
@@ -427,17 +442,10 @@ class PileOn:
         return [("position", view.parts[1].pose), ("correct", view.parts[1].pose)]
 
 
-def _labels_prefer() -> bool:
-    import inspect
-
-    from legoeca.labels import match_and_label
-
-    return "prefer" in inspect.signature(match_and_label).parameters
-
-
-@pytest.mark.skipif(not _labels_prefer(), reason="needs match_and_label(prefer=) (branch labels)")
 def test_piling_a_wrong_part_onto_its_twin_is_no_fix_and_no_break():
-    config = BenchConfig(corrector="test_protocol:PileOn", image_size=SIZE, points_per_part=5)
+    config = BenchConfig(
+        corrector="test_protocol:PileOn", image_size=SIZE, points_per_part=5, isolation="sandbox"
+    )
     results = run_benchmark(
         [_twin_manual()], config, progress=False, assembler="test_protocol:TwinAssembler"
     )

@@ -12,7 +12,6 @@ import shutil
 import subprocess
 import sys
 import time
-import types
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
@@ -124,32 +123,27 @@ def test_the_cheater_gains_nothing_through_the_sandbox(cheats):
 def step_views(corrector_needs: frozenset[str]) -> tuple[list, list]:
     """Views of every step of one manual (assembler poses one stud off for odd parts), built
     the way the protocol builds them, and the step's truth."""
-    from benchmark.protocol import _step_view
+    from benchmark.views import step_view
     from legoeca.render import Renderer
     from legoeca.scene import step_images
+    from legoeca.step import Prediction, listed_parts
+    from legoeca.tools import Tools
 
     catalog = default_catalog()
     manual = generate_manual(4242, cheaters.CONFIG)
     out, truths = [], []
     with Renderer(SIZE, SIZE) as renderer:
-        tools = types.SimpleNamespace(
-            renderer=renderer,
-            catalog=catalog,
-            corrector=types.SimpleNamespace(needs=corrector_needs),
-        )
+        tools = Tools(catalog, renderer, None, SIZE)
         images = list(step_images(manual, renderer, catalog))
         shape = Assembly(catalog)
         for k, step in enumerate(manual.steps):
-            parts = tuple((p.part_id, p.color) for p in step.parts)
-            asm = [
+            asm = tuple(
                 Pose(p.pose.x + (i % 2), p.pose.y, p.pose.z, p.pose.yaw)
                 for i, p in enumerate(step.parts)
-            ]
-            from legoeca.assemblers.base import StepPart
-
-            parts = tuple(StepPart(*p) for p in parts)
-            view = _step_view(
-                secrets.token_hex(8), k, images[k], manual, shape, parts, asm, tools, k
+            )
+            shown = Prediction(tools, manual.camera, shape, listed_parts(step.parts), asm)
+            view = step_view(
+                secrets.token_hex(8), k, images[k], manual.camera, shown, k, corrector_needs
             )
             labels = match_and_label(catalog, step.parts, asm)
             out.append(view)

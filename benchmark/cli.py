@@ -123,6 +123,13 @@ def list_cmd() -> None:
     help="How many figure-9-style step pictures to draw.",
 )
 @click.option(
+    "--isolation",
+    type=click.Choice(["sandbox", "in-process"]),
+    default="sandbox",
+    show_default=True,
+    help="Where the corrector runs: a sealed process (docs/SEAL.md), or here (debugging only).",
+)
+@click.option(
     "--progress/--no-progress", default=True, show_default=True, help="Show a progress bar."
 )
 @user_errors
@@ -143,6 +150,7 @@ def run(
     points_per_part: int,
     image_size: int,
     pictures: int,
+    isolation: str,
     progress: bool,
 ) -> None:
     """Run corrector MODEL (a name from `list`, or module:attr) on the test manuals."""
@@ -166,6 +174,7 @@ def run(
         points_per_part=points_per_part,
         seed=seed,
         workers=workers,
+        isolation=isolation,
     )
     if data is not None:
         if min_steps is not None or max_steps is not None:
@@ -188,7 +197,9 @@ def run(
             "manual_config": {"min_steps": lo, "max_steps": hi},
         }
     out = out if out is not None else Path("bench-out") / model.replace(":", "_")
-    results = run_benchmark(manuals, config, progress=progress)
+    out.mkdir(parents=True, exist_ok=True)
+    hidden = [p for p in (data, out) if p is not None]  # covered in the corrector's sandbox
+    results = run_benchmark(manuals, config, progress=progress, hidden_paths=hidden)
     click.echo(write_run_outputs(out, results, manuals, config, source, pictures))
 
 
@@ -251,6 +262,7 @@ def write_run_outputs(
         **config.to_dict(),
         "source": source,
         "ground_truth_used": gt_used,
+        "corrector_isolation": sorted({r.isolation for r in results}),
         "invalid_corrected_share": invalid_corrected_share(df),
         "manuals": len(results),
         "steps": int(df.groupby(["manual", "step"]).ngroups),

@@ -71,10 +71,14 @@ def test_run_writes_every_output(identity_run):
     assert tuple(results) == RESULT_KEYS
     assert set(results["metrics"]) == {"assembler", "corrected"}
     assert results["config"]["ground_truth_used"] is False
+    assert results["config"]["isolation"] == "sandbox"
+    assert results["config"]["corrector_isolation"] in (["namespaces"], ["process"])
     assert results["metrics"]["corrected"]["cr"] in (0.0, None)
     assert results["metrics"]["corrected"]["mpr"] in (0.0, None)
     df = pd.read_csv(out / "per_part.csv")
     assert list(df.columns[: len(PER_PART_COLUMNS)]) == PER_PART_COLUMNS
+    share = results["config"]["invalid_corrected_share"]
+    assert share == pytest.approx(1 - df["cor_valid"].mean())
     assert "Assembler" in output and "+ identity" in output
 
 

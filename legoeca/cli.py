@@ -122,7 +122,7 @@ def render_manual(seed: int, out: Path, size: int, backend: str | None) -> None:
     "--assembler",
     default="default",
     show_default=True,
-    help="'default' or module:factory (factory(renderer) -> Assembler).",
+    help="'default', module:attr or an entry point (factory(env) -> Assembler).",
 )
 @click.option(
     "--image-size",

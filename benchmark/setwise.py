@@ -106,7 +106,7 @@ def run_manual(manual: Manual, config: BenchConfig, tools: Tools, corrector: Any
         statuses, corrected = check_answer(answer, history["corrected"], parts, name_of(corrector))
         labels = {
             SHOWN: shown_labels,
-            # ties keep the match the corrector was shown (docs/BENCHMARK.md, "CR and MPR")
+            # ties keep the match the corrector was shown (docs/BENCHMARK.md, "Matching")
             CORRECTED: match_and_label(
                 catalog, truth, corrected, prefer=[lab.truth_index for lab in shown_labels]
             ),

@@ -11,7 +11,10 @@ from pathlib import Path
 import click
 
 from benchmark.errors import BenchError
-from legoeca.clitools import OneLineErrors, user_errors
+from legoeca.clitools import MANUALS, SEED, WORKERS, OneLineErrors, user_errors
+from legoeca.manual import MAX_STEPS
+
+MAX_POINTS_PER_PART = 100_000  # ten times the default; more only costs memory
 
 
 @click.group(cls=OneLineErrors, context_settings={"help_option_names": ["-h", "--help"]})
@@ -46,26 +49,26 @@ def list_cmd() -> None:
 @click.option(
     "--manuals",
     "n_manuals",
-    type=click.IntRange(1),
+    type=MANUALS,
     default=None,
     help="Generate N test manuals on the fly (default 150 without --data).",
 )
 @click.option(
     "--seed",
-    type=click.IntRange(0),
+    type=SEED,
     default=0,
     show_default=True,
     help="Run seed: noise, random draws, CD sampling and the generated manuals.",
 )
 @click.option(
     "--min-steps",
-    type=click.IntRange(1),
+    type=click.IntRange(1, MAX_STEPS),
     default=None,
     help="Generated manuals: at least this many steps (default: the generator's).",
 )
 @click.option(
     "--max-steps",
-    type=click.IntRange(1),
+    type=click.IntRange(1, MAX_STEPS),
     default=None,
     help="Generated manuals: at most this many steps (default: the generator's).",
 )
@@ -96,14 +99,14 @@ def list_cmd() -> None:
 )
 @click.option(
     "--workers",
-    type=click.IntRange(1),
+    type=WORKERS,
     default=1,
     show_default=True,
     help="Parallel processes (results do not depend on it).",
 )
 @click.option(
     "--points-per-part",
-    type=click.IntRange(1),
+    type=click.IntRange(1, MAX_POINTS_PER_PART),
     default=10_000,
     show_default=True,
     help="Surface points per part for the Chamfer distance.",
@@ -169,6 +172,8 @@ def run(
         manuals = dataset_manuals(str(data), split, limit)
         source = {"data": str(data), "split": split, "limit": limit}
     else:
+        if limit is not None:
+            raise BenchError("--limit applies to --data only (use --manuals N)")
         n = 150 if n_manuals is None else n_manuals
         base = ManualConfig()
         lo = base.min_steps if min_steps is None else min_steps

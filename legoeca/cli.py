@@ -8,7 +8,8 @@ from pathlib import Path
 
 import click
 
-from .clitools import OneLineErrors, user_errors
+from .clitools import MANUALS, SEED, WORKERS, OneLineErrors, user_errors
+from .errors import UserError
 
 
 @click.group(cls=OneLineErrors, context_settings={"help_option_names": ["-h", "--help"]})
@@ -56,7 +57,7 @@ def doctor() -> None:
 
 
 @main.command("render-manual")
-@click.option("--seed", type=int, default=0, show_default=True, help="Manual seed.")
+@click.option("--seed", type=SEED, default=0, show_default=True, help="Manual seed.")
 @click.option(
     "--out",
     type=click.Path(file_okay=False, path_type=Path),
@@ -97,7 +98,7 @@ def render_manual(seed: int, out: Path, size: int, backend: str | None) -> None:
 @main.command()
 @click.option(
     "--manuals",
-    type=int,
+    type=MANUALS,
     default=1429,
     show_default=True,
     help="How many manuals (1429 is the paper's scale, about 120k examples).",
@@ -108,9 +109,11 @@ def render_manual(seed: int, out: Path, size: int, backend: str | None) -> None:
     required=True,
     help="Dataset folder (shards + manifest.json); an existing one is resumed.",
 )
-@click.option("--workers", type=int, default=None, help="Parallel shards [default: CPU cores].")
-@click.option("--seed", type=int, default=0, show_default=True, help="Master seed.")
-@click.option("--shard-size", type=int, default=16, show_default=True, help="Manuals per shard.")
+@click.option("--workers", type=WORKERS, default=None, help="Parallel shards [default: CPU cores].")
+@click.option("--seed", type=SEED, default=0, show_default=True, help="Master seed.")
+@click.option(
+    "--shard-size", type=MANUALS, default=16, show_default=True, help="Manuals per shard."
+)
 @click.option(
     "--noise",
     "noise_text",
@@ -173,7 +176,10 @@ def generate(
     from .manual import ManualConfig
     from .noise import NoiseConfig
 
-    manual = ManualConfig(image_size=image_size, **parse_steps(steps_text))
+    try:
+        manual = ManualConfig(image_size=image_size, **parse_steps(steps_text))
+    except ValueError as exc:
+        raise UserError(f"--steps {steps_text!r}: {exc}") from None
     config = GenerateConfig(
         manuals=manuals,
         seed=seed,
@@ -182,7 +188,7 @@ def generate(
         manual=manual,
         assembler=assembler,
         part_crop=part_crop,
-        workers=workers or default_workers(),
+        workers=default_workers() if workers is None else workers,
         backend=backend,
     )
     try:

@@ -9,6 +9,14 @@ import click
 
 from .errors import UserError
 
+# Shared ranges of the numeric options of both CLIs: refused while click parses, before work.
+MAX_SEED = 2**63 - 1  # seeds are stored as int64 wherever they are written
+MAX_MANUALS = 10**6  # far beyond the paper's 1429; a typo like 1e30 must not start a run
+MAX_WORKERS = 1024
+SEED = click.IntRange(0, MAX_SEED)
+MANUALS = click.IntRange(1, MAX_MANUALS)
+WORKERS = click.IntRange(1, MAX_WORKERS)
+
 
 def user_errors(fn):
     """Turn a UserError (or a bad file) into one line `Error: …` on stderr and exit code 2."""

@@ -31,6 +31,9 @@ KIND_WEIGHTS = {
 }
 
 
+MAX_STEPS = 200  # a manual's steps at most (the generator's models stall well before this)
+
+
 @dataclass(frozen=True)
 class ManualConfig:
     """Knobs of the procedural generator; defaults give most manuals 15-40 steps of 2-5 parts."""
@@ -50,9 +53,10 @@ class ManualConfig:
     min_visible: float = 0.5  # share of a new part the manual's camera must see
 
     def __post_init__(self) -> None:
-        if not 1 <= self.min_steps <= self.max_steps:
+        if not 1 <= self.min_steps <= self.max_steps <= MAX_STEPS:
             raise ValueError(
-                f"need 1 <= min_steps <= max_steps, got {self.min_steps}, {self.max_steps}"
+                f"need 1 <= min_steps <= max_steps <= {MAX_STEPS}, "
+                f"got {self.min_steps}, {self.max_steps}"
             )
         p = np.asarray(self.parts_per_step)
         if p.ndim != 1 or len(p) == 0 or np.any(p < 0) or p.sum() <= 0:

@@ -17,6 +17,7 @@ change it there (or pass `--noise`) to tune the dataset's error mix.
 
 from __future__ import annotations
 
+import math
 from dataclasses import asdict, dataclass
 
 import numpy as np
@@ -28,6 +29,7 @@ MODELS = ("gaussian", "scanet-uint8")
 DEFAULT_SIGMA = (100.0, 180.0)  # docs/ASSEMBLER.md: the error mix this gives
 DEFAULT_MEAN = 0.0
 DEFAULT_COPIES = (3, 5)
+MAX_COPIES = 100  # noisy copies of one step image at most
 
 
 @dataclass(frozen=True)
@@ -49,17 +51,23 @@ class NoiseConfig:
     def __post_init__(self) -> None:
         if self.model not in MODELS:
             raise UserError(f"noise model {self.model!r} is not one of {', '.join(MODELS)}")
+        if not all(math.isfinite(v) for v in (self.sigma_min, self.sigma_max, self.mean)):
+            raise UserError(
+                f"noise sigma {self.sigma_min}-{self.sigma_max} and mean {self.mean} must be finite"
+            )
         if not 0 <= self.sigma_min <= self.sigma_max:
             raise UserError(
                 f"noise sigma range {self.sigma_min}-{self.sigma_max} must satisfy 0 <= min <= max"
             )
         if self.levels is not None:
             object.__setattr__(self, "levels", tuple(float(v) for v in self.levels))
-            if not self.levels or min(self.levels) < 0:
-                raise UserError(f"noise sigma levels {list(self.levels)} must be non-negative")
-        if not 1 <= self.copies_min <= self.copies_max:
+            lv = self.levels
+            if not lv or min(lv) < 0 or not all(map(math.isfinite, lv)):
+                raise UserError(f"noise sigma levels {list(lv)} must be finite and non-negative")
+        if not 1 <= self.copies_min <= self.copies_max <= MAX_COPIES:
             raise UserError(
-                f"noise copies {self.copies_min}-{self.copies_max} must satisfy 1 <= min <= max"
+                f"noise copies {self.copies_min}-{self.copies_max} must satisfy "
+                f"1 <= min <= max <= {MAX_COPIES}"
             )
 
     @classmethod

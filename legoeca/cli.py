@@ -231,7 +231,7 @@ def validate(folder: Path) -> None:
 )
 @user_errors
 def show(folder: Path, index: int, out: Path) -> None:
-    """Draw one example: manual image, erroneous render, and each part with its label."""
+    """Draw one example: clean and noisy manual image, erroneous render, each part labelled."""
     from .show import show_example
 
     show_example(folder, index, out)

@@ -1,12 +1,16 @@
-"""One picture of one example, for a person to check: manual image, erroneous render, and each
-predicted part with its label (status coloured)."""
+"""One picture of one example, for a person to check: the clean manual image, the noisy copy the
+assembler saw, the erroneous render, and each predicted part with its label (status coloured)."""
 
 from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
+
 from .errors import UserError
-from .shards import Example, open_dataset
+from .generate import noise_rng
+from .noise import NoiseConfig, apply_noise
+from .shards import DatasetReader, Example, open_dataset
 
 STATUS_COLORS = {
     "correct": "#1a9850",
@@ -16,20 +20,43 @@ STATUS_COLORS = {
 }
 
 
-def find_example(folder: Path | str, index: int) -> Example:
+def find_example(reader: DatasetReader, index: int) -> Example:
     """Example number `index` of the dataset, counting over all shards in order."""
-    reader = open_dataset(folder)
     total = reader.manifest.examples
     if not 0 <= index < total:
         raise UserError(f"--example {index}: the dataset has {total} examples (0-{total - 1})")
     for i, ex in enumerate(reader.examples()):
         if i == index:
             return ex
-    raise UserError(f"--example {index}: not found in {folder}")
+    raise UserError(f"--example {index}: not found in {reader.folder}")
+
+
+def noisy_copy(ex: Example, noise: NoiseConfig) -> np.ndarray:
+    """The noisy manual image the assembler saw for `ex`, redrawn from the same noise stream
+    generation used (docs/SHARDS.md: the noise parameters reproduce the copy)."""
+    image, params = apply_noise(
+        ex.manual_image(), noise_rng(ex.manual_seed, ex.step, ex.copy), noise
+    )
+    if params != ex.noise:
+        raise UserError(
+            f"manual {ex.manual_index} step {ex.step} copy {ex.copy}: the dataset's noise config "
+            f"redraws {params}, but the example records {ex.noise}"
+        )
+    return image
 
 
 def _pose(p) -> str:
     return f"({p.x:g}, {p.y}, {p.z:g}) yaw {p.yaw * 90}°"
+
+
+def top_images(reader: DatasetReader, ex: Example) -> list[tuple[str, np.ndarray]]:
+    """The picture's top row, (title, image): clean manual image, noisy copy, result."""
+    noisy = noisy_copy(ex, NoiseConfig.from_dict(reader.manifest.config["noise"]))
+    return [
+        ("manual image (clean)", ex.manual_image()),
+        (f"noisy copy the assembler saw (σ={ex.noise['sigma']:.1f})", noisy),
+        ("assembler's result", ex.render()),
+    ]
 
 
 def show_example(folder: Path | str, index: int, out: Path | str) -> Path:
@@ -39,21 +66,21 @@ def show_example(folder: Path | str, index: int, out: Path | str) -> Path:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    ex = find_example(folder, index)
-    manual, render, parts = ex.manual_image(), ex.render(), ex.part_images()
+    reader = open_dataset(folder)
+    ex = find_example(reader, index)
+    top = top_images(reader, ex)
+    parts = ex.part_images()
     n = len(parts)
-    cols = max(n, 2)
-    fig = plt.figure(figsize=(2.6 * cols, 2.6 * cols / 2 + 3.4), dpi=100)
-    grid = fig.add_gridspec(2, 2 * cols, height_ratios=[cols / 2, 1.25])
-    for j, (img, title) in enumerate(
-        [(manual, "manual image (clean)"), (render, "assembler's result")]
-    ):
+    cols = max(n, len(top))
+    fig = plt.figure(figsize=(2.6 * cols, 2.6 * cols / 3 + 3.4), dpi=100)
+    grid = fig.add_gridspec(2, 3 * cols, height_ratios=[cols / 3, 1.25])
+    for j, (title, img) in enumerate(top):
         ax = fig.add_subplot(grid[0, j * cols : (j + 1) * cols])
         ax.imshow(img)
         ax.set_title(title, fontsize=10)
         ax.axis("off")
     for i in range(n):
-        ax = fig.add_subplot(grid[1, 2 * i : 2 * i + 2])
+        ax = fig.add_subplot(grid[1, 3 * i : 3 * i + 3])
         ax.imshow(parts[i])
         color = STATUS_COLORS[ex.statuses[i]]
         for spine in ax.spines.values():

@@ -1,0 +1,116 @@
+"""The defaults the docs state are the ones the code uses (read from the code, so a change of
+default that forgets the docs fails here). Documented defaults are marked lines such as
+`Default noise (dataset): gaussian, sigma uniform in 100–180 grey levels`."""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import click
+import pytest
+
+from benchmark.cli import main as bench_main
+from benchmark.protocol import BenchConfig
+from legoeca.cli import main as legoeca_main
+from legoeca.generate import GenerateConfig
+from legoeca.noise import DEFAULT_COPIES, DEFAULT_SIGMA, NoiseConfig
+
+ROOT = Path(__file__).resolve().parents[1]
+DOCS = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
+NUMBER = r"-?\d+(?:\.\d+)?"
+NOISE = re.compile(
+    r"Default noise \((?P<scope>\w+)\): (?P<model>[\w-]+), sigma "
+    rf"(?:uniform in (?P<lo>{NUMBER})\s*[–-]\s*(?P<hi>{NUMBER})|one of (?P<levels>[\d./]+))"
+    rf"(?:, mean (?P<mean>{NUMBER}))? grey levels"
+)
+COPIES = re.compile(r"Default copies \((?P<scope>\w+)\): (?P<lo>\d+)\s*[–-]\s*(?P<hi>\d+) noisy")
+# Where each documented default must appear at least once.
+REQUIRED = {
+    ("noise", "dataset"): {"README.md", "ASSEMBLER.md"},
+    ("noise", "benchmark"): {"BENCHMARK.md"},
+    ("copies", "dataset"): {"README.md"},
+}
+
+
+def _option_default(group: click.Group, command: str, name: str):
+    (param,) = [p for p in group.commands[command].params if p.name == name]
+    return param.default
+
+
+def code_noise() -> dict[str, NoiseConfig]:
+    """The default noise of each scope, as the code has it (CLI option and config agree)."""
+    dataset = NoiseConfig.parse(_option_default(legoeca_main, "generate", "noise_text"))
+    assert dataset == GenerateConfig().noise, "legoeca generate --noise default != GenerateConfig"
+    bench_text = _option_default(bench_main, "run", "noise")
+    assert bench_text == BenchConfig(corrector="identity").noise, "--noise default != BenchConfig"
+    return {"dataset": dataset, "benchmark": NoiseConfig.parse(bench_text)}
+
+
+def _summary(model, lo, hi, levels, mean) -> tuple:
+    """A noise distribution as comparable numbers: (model, uniform range or levels, mean)."""
+    shape = ("levels", *map(float, levels)) if levels else ("uniform", float(lo), float(hi))
+    return (model, shape, float(mean))
+
+
+def documented() -> list[tuple[str, str, str, tuple]]:
+    """(file, kind, scope, value) of every marked default in README.md and docs/*.md."""
+    found = []
+    for path in DOCS:
+        text = path.read_text()
+        for m in NOISE.finditer(text):
+            levels = m["levels"].split("/") if m["levels"] else None
+            value = _summary(m["model"], m["lo"], m["hi"], levels, m["mean"] or 0)
+            found.append((path.name, "noise", m["scope"], value))
+        for m in COPIES.finditer(text):
+            found.append((path.name, "copies", m["scope"], (int(m["lo"]), int(m["hi"]))))
+    return found
+
+
+def test_the_dataset_default_is_the_noise_modules():
+    noise = code_noise()["dataset"]
+    assert (noise.sigma_min, noise.sigma_max) == DEFAULT_SIGMA
+    assert (noise.copies_min, noise.copies_max) == DEFAULT_COPIES
+
+
+def test_every_documented_default_is_the_codes():
+    noise = code_noise()
+    expected = {
+        **{
+            ("noise", scope): _summary(c.model, c.sigma_min, c.sigma_max, c.levels, c.mean)
+            for scope, c in noise.items()
+        },
+        ("copies", "dataset"): (noise["dataset"].copies_min, noise["dataset"].copies_max),
+    }
+    found = documented()
+    for file, kind, scope, value in found:
+        assert (kind, scope) in expected, f"{file}: unknown default scope {kind} ({scope})"
+        assert value == expected[kind, scope], (
+            f"{file} documents default {kind} ({scope}) {value}, code has {expected[kind, scope]}"
+        )
+    for (kind, scope), files in REQUIRED.items():
+        missing = files - {f for f, k, s, _ in found if (k, s) == (kind, scope)}
+        assert not missing, f"default {kind} ({scope}) is not stated in {sorted(missing)}"
+
+
+@pytest.mark.parametrize(
+    "line, value",
+    [
+        (
+            "Default noise (dataset): gaussian, sigma uniform in 10-80 grey levels",
+            ("gaussian", ("uniform", 10.0, 80.0), 0.0),
+        ),
+        (
+            "Default noise (benchmark): scanet-uint8, sigma one of 20/40 grey levels",
+            ("scanet-uint8", ("levels", 20.0, 40.0), 0.0),
+        ),
+        (
+            "Default noise (dataset): gaussian, sigma uniform in 1.5–2, mean -3 grey levels",
+            ("gaussian", ("uniform", 1.5, 2.0), -3.0),
+        ),
+    ],
+)
+def test_the_marker_reads_what_it_says(line, value):
+    m = NOISE.search(line)
+    levels = m["levels"].split("/") if m["levels"] else None
+    assert _summary(m["model"], m["lo"], m["hi"], levels, m["mean"] or 0) == value

@@ -22,10 +22,10 @@ def main() -> None:
 @click.option(
     "--format",
     "fmt",
-    type=click.Choice(["table", "json"]),
+    type=click.Choice(["table", "json", "markdown"]),
     default="table",
     show_default=True,
-    help="Table for people, JSON for programs.",
+    help="Table for people, JSON for programs, Markdown for docs/CONVENTIONS.md §2.",
 )
 def parts(fmt: str) -> None:
     """List the 72-part vocabulary with footprints, heights, bounds and symmetry."""
@@ -34,6 +34,9 @@ def parts(fmt: str) -> None:
     records = [p.to_record() for p in default_catalog()]
     if fmt == "json":
         click.echo(json.dumps(records, indent=1))
+        return
+    if fmt == "markdown":
+        click.echo(parts_markdown(records))
         return
     head = f"{'id':<7}{'kind':<8}{'footprint':<10}{'h':>3}  {'yaw classes':<12}{'studs':>6}  name"
     click.echo(head)
@@ -46,6 +49,28 @@ def parts(fmt: str) -> None:
             f"{r['studs']:>6}  {r['name']}"
         )
     click.echo(f"{len(records)} parts")
+
+
+SYMMETRY = {1: "4-fold", 2: "2-fold", 4: "none"}  # by the number of distinct yaw classes
+
+
+def parts_markdown(records: list[dict]) -> str:
+    """The vocabulary as a Markdown table (the one in docs/CONVENTIONS.md §2 is this output)."""
+    lines = [
+        "| id | name | kind | footprint | height (plates) | yaw classes | symmetry | studs "
+        "| anti-studs | base plate |",
+        "|---|---|---|---|---:|---|---|---:|---:|---|",
+    ]
+    for r in records:
+        fp = " × ".join(map(str, r["footprint"]))
+        yc = ",".join(map(str, r["yaw_classes"]))
+        sym = SYMMETRY[len(set(r["yaw_classes"]))]
+        base = "yes" if r["baseplate"] else ""
+        lines.append(
+            f"| {r['id']} | {r['name']} | {r['kind']} | {fp} | {r['height_plates']} | {yc} "
+            f"| {sym} | {r['studs']} | {r['antistuds']} | {base} |"
+        )
+    return "\n".join(lines)
 
 
 @main.command()

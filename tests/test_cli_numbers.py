@@ -185,6 +185,14 @@ def invoke(cli: str, args: list[str]):
     return _RUNS[key]
 
 
+@pytest.mark.parametrize("cli, command", sorted(BASE))
+def test_the_tiny_arguments_run(cli, command, tmp_path, dataset):
+    """The control: without the value under test each command runs, so a refusal in the tests
+    below is the value's doing."""
+    result = invoke(cli, _args(cli, tuple(command.split()), tmp_path, dataset))
+    assert result.exit_code == 0, result.output
+
+
 @pytest.mark.parametrize("cli, path, option, value", CASES)
 def test_numeric_option_runs_or_is_refused_in_one_line(cli, path, option, value, tmp_path, dataset):
     args = [*_args(cli, path, tmp_path, dataset), option, str(value)]

@@ -4,6 +4,7 @@ default that forgets the docs fails here). Documented defaults are marked lines 
 
 from __future__ import annotations
 
+import dataclasses
 import re
 from pathlib import Path
 
@@ -42,9 +43,18 @@ def code_noise() -> dict[str, NoiseConfig]:
     """The default noise of each scope, as the code has it (CLI option and config agree)."""
     dataset = NoiseConfig.parse(_option_default(legoeca_main, "generate", "noise_text"))
     assert dataset == GenerateConfig().noise, "legoeca generate --noise default != GenerateConfig"
-    bench_text = _option_default(bench_main, "run", "noise")
-    assert bench_text == BenchConfig(corrector="identity").noise, "--noise default != BenchConfig"
-    return {"dataset": dataset, "benchmark": NoiseConfig.parse(bench_text)}
+    bench = NoiseConfig.parse(_option_default(bench_main, "run", "noise"))
+    assert bench == _as_noise(_field_default(BenchConfig, "noise")), "--noise != BenchConfig's"
+    return {"dataset": dataset, "benchmark": bench}
+
+
+def _field_default(cls, name: str):
+    (f,) = [f for f in dataclasses.fields(cls) if f.name == name]
+    return f.default_factory() if f.default is dataclasses.MISSING else f.default
+
+
+def _as_noise(value) -> NoiseConfig:
+    return value if isinstance(value, NoiseConfig) else NoiseConfig.parse(value)
 
 
 def _summary(model, lo, hi, levels, mean) -> tuple:

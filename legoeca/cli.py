@@ -8,7 +8,8 @@ from pathlib import Path
 
 import click
 
-from .clitools import OneLineErrors, user_errors
+from .clitools import MANUALS, SEED, WORKERS, OneLineErrors, user_errors
+from .errors import UserError
 
 
 @click.group(cls=OneLineErrors, context_settings={"help_option_names": ["-h", "--help"]})
@@ -21,10 +22,10 @@ def main() -> None:
 @click.option(
     "--format",
     "fmt",
-    type=click.Choice(["table", "json"]),
+    type=click.Choice(["table", "json", "markdown"]),
     default="table",
     show_default=True,
-    help="Table for people, JSON for programs.",
+    help="Table for people, JSON for programs, Markdown for docs/CONVENTIONS.md §2.",
 )
 def parts(fmt: str) -> None:
     """List the 72-part vocabulary with footprints, heights, bounds and symmetry."""
@@ -33,6 +34,9 @@ def parts(fmt: str) -> None:
     records = [p.to_record() for p in default_catalog()]
     if fmt == "json":
         click.echo(json.dumps(records, indent=1))
+        return
+    if fmt == "markdown":
+        click.echo(parts_markdown(records))
         return
     head = f"{'id':<7}{'kind':<8}{'footprint':<10}{'h':>3}  {'yaw classes':<12}{'studs':>6}  name"
     click.echo(head)
@@ -47,6 +51,28 @@ def parts(fmt: str) -> None:
     click.echo(f"{len(records)} parts")
 
 
+SYMMETRY = {1: "4-fold", 2: "2-fold", 4: "none"}  # by the number of distinct yaw classes
+
+
+def parts_markdown(records: list[dict]) -> str:
+    """The vocabulary as a Markdown table (the one in docs/CONVENTIONS.md §2 is this output)."""
+    lines = [
+        "| id | name | kind | footprint | height (plates) | yaw classes | symmetry | studs "
+        "| anti-studs | base plate |",
+        "|---|---|---|---|---:|---|---|---:|---:|---|",
+    ]
+    for r in records:
+        fp = " × ".join(map(str, r["footprint"]))
+        yc = ",".join(map(str, r["yaw_classes"]))
+        sym = SYMMETRY[len(set(r["yaw_classes"]))]
+        base = "yes" if r["baseplate"] else ""
+        lines.append(
+            f"| {r['id']} | {r['name']} | {r['kind']} | {fp} | {r['height_plates']} | {yc} "
+            f"| {sym} | {r['studs']} | {r['antistuds']} | {base} |"
+        )
+    return "\n".join(lines)
+
+
 @main.command()
 def doctor() -> None:
     """Print versions and which offscreen rendering backends work here."""
@@ -56,7 +82,7 @@ def doctor() -> None:
 
 
 @main.command("render-manual")
-@click.option("--seed", type=int, default=0, show_default=True, help="Manual seed.")
+@click.option("--seed", type=SEED, default=0, show_default=True, help="Manual seed.")
 @click.option(
     "--out",
     type=click.Path(file_okay=False, path_type=Path),
@@ -97,7 +123,7 @@ def render_manual(seed: int, out: Path, size: int, backend: str | None) -> None:
 @main.command()
 @click.option(
     "--manuals",
-    type=int,
+    type=MANUALS,
     default=1429,
     show_default=True,
     help="How many manuals (1429 is the paper's scale, about 120k examples).",
@@ -108,9 +134,11 @@ def render_manual(seed: int, out: Path, size: int, backend: str | None) -> None:
     required=True,
     help="Dataset folder (shards + manifest.json); an existing one is resumed.",
 )
-@click.option("--workers", type=int, default=None, help="Parallel shards [default: CPU cores].")
-@click.option("--seed", type=int, default=0, show_default=True, help="Master seed.")
-@click.option("--shard-size", type=int, default=16, show_default=True, help="Manuals per shard.")
+@click.option("--workers", type=WORKERS, default=None, help="Parallel shards [default: CPU cores].")
+@click.option("--seed", type=SEED, default=0, show_default=True, help="Master seed.")
+@click.option(
+    "--shard-size", type=MANUALS, default=16, show_default=True, help="Manuals per shard."
+)
 @click.option(
     "--noise",
     "noise_text",
@@ -173,7 +201,10 @@ def generate(
     from .manual import ManualConfig
     from .noise import NoiseConfig
 
-    manual = ManualConfig(image_size=image_size, **parse_steps(steps_text))
+    try:
+        manual = ManualConfig(image_size=image_size, **parse_steps(steps_text))
+    except ValueError as exc:
+        raise UserError(f"--steps {steps_text!r}: {exc}") from None
     config = GenerateConfig(
         manuals=manuals,
         seed=seed,
@@ -182,7 +213,7 @@ def generate(
         manual=manual,
         assembler=assembler,
         part_crop=part_crop,
-        workers=workers or default_workers(),
+        workers=default_workers() if workers is None else workers,
         backend=backend,
     )
     try:
@@ -225,7 +256,7 @@ def validate(folder: Path) -> None:
 )
 @user_errors
 def show(folder: Path, index: int, out: Path) -> None:
-    """Draw one example: manual image, erroneous render, and each part with its label."""
+    """Draw one example: clean and noisy manual image, erroneous render, each part labelled."""
     from .show import show_example
 
     show_example(folder, index, out)

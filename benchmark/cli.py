@@ -1,6 +1,6 @@
 """`legoeca-bench …`: score a corrector on setwise sequential assembly (run, list, score).
 
-Each command is a thin wrapper over :mod:`benchmark.protocol`, :mod:`benchmark.metrics` and
+Each command is a thin wrapper over :mod:`benchmark.runner`, :mod:`benchmark.metrics` and
 :mod:`benchmark.report`. User mistakes print one line ``Error: …`` and exit with status 2.
 """
 
@@ -76,7 +76,7 @@ def list_cmd() -> None:
     "--assembler",
     default="default",
     show_default=True,
-    help="Assembler: `default` or module:attr (a factory taking renderer=).",
+    help="Assembler: `default`, module:attr or an entry point (factory(env), as in generate).",
 )
 @click.option(
     "--noise",
@@ -126,6 +126,13 @@ def list_cmd() -> None:
     help="How many figure-9-style step pictures to draw.",
 )
 @click.option(
+    "--isolation",
+    type=click.Choice(["sandbox", "in-process"]),
+    default="sandbox",
+    show_default=True,
+    help="Where the corrector runs: a sealed process (docs/SEAL.md), or here (debugging only).",
+)
+@click.option(
     "--progress/--no-progress", default=True, show_default=True, help="Show a progress bar."
 )
 @user_errors
@@ -146,14 +153,19 @@ def run(
     points_per_part: int,
     image_size: int,
     pictures: int,
+    isolation: str,
     progress: bool,
 ) -> None:
     """Run corrector MODEL (a name from `list`, or module:attr) on the test manuals."""
-    from benchmark.protocol import BenchConfig, dataset_manuals, generated_manuals, run_benchmark
-    from benchmark.registry import find_corrector
+    from benchmark.config import BenchConfig
+    from benchmark.registry import ASSEMBLERS, CORRECTORS
+    from benchmark.runner import run_benchmark
+    from benchmark.sources import dataset_manuals, generated_manuals
     from legoeca.manual import ManualConfig
+    from legoeca.plugins import find
 
-    find_corrector(model)  # an unknown name fails here, before any work
+    find(CORRECTORS, model)  # an unknown name fails here, before any work
+    find(ASSEMBLERS, assembler)
     if data is not None and n_manuals is not None:
         raise BenchError("give either --data DIR or --manuals N, not both")
     config = BenchConfig(
@@ -165,6 +177,7 @@ def run(
         points_per_part=points_per_part,
         seed=seed,
         workers=workers,
+        isolation=isolation,
     )
     if data is not None:
         if min_steps is not None or max_steps is not None:
@@ -189,7 +202,9 @@ def run(
             "manual_config": {"min_steps": lo, "max_steps": hi},
         }
     out = out if out is not None else Path("bench-out") / model.replace(":", "_")
-    results = run_benchmark(manuals, config, progress=progress)
+    out.mkdir(parents=True, exist_ok=True)
+    hidden = [p for p in (data, out) if p is not None]  # covered in the corrector's sandbox
+    results = run_benchmark(manuals, config, progress=progress, hidden_paths=hidden)
     click.echo(write_run_outputs(out, results, manuals, config, source, pictures))
 
 
@@ -233,8 +248,7 @@ def write_run_outputs(
 ) -> str:
     """Write results.json, per_part.csv, per_manual.csv, confusion.png and the step pictures
     into `out`; return the text to print (the Table 1 table and where things went)."""
-    from benchmark.metrics import METRICS_VERSION, confusion
-    from benchmark.protocol import manual_id, run_metrics, with_image_size
+    from benchmark.metrics import METRICS_VERSION, confusion, invalid_corrected_share
     from benchmark.report import (
         collect_versions,
         format_table,
@@ -243,6 +257,8 @@ def write_run_outputs(
         plot_confusion,
         write_results_json,
     )
+    from benchmark.runner import run_metrics
+    from benchmark.sources import manual_id, with_image_size
 
     out.mkdir(parents=True, exist_ok=True)
     df, metrics = run_metrics(results)
@@ -251,6 +267,8 @@ def write_run_outputs(
         **config.to_dict(),
         "source": source,
         "ground_truth_used": gt_used,
+        "corrector_isolation": sorted({r.isolation for r in results}),
+        "invalid_corrected_share": invalid_corrected_share(df),
         "manuals": len(results),
         "steps": int(df.groupby(["manual", "step"]).ngroups),
         "parts": len(df),
@@ -267,7 +285,7 @@ def write_run_outputs(
         METRICS_VERSION,
     )
     df.to_csv(out / "per_part.csv", index=False)
-    per_manual = per_manual_table(df.assign(asm_correct=df["alone_correct"]))
+    per_manual = per_manual_table(df)
     by_id = {r.manual: r for r in results}
     per_manual["asm_cd"] = [by_id[m].cd["assembler"] for m in per_manual["manual"]]
     per_manual["cor_cd"] = [by_id[m].cd["corrected"] for m in per_manual["manual"]]

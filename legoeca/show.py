@@ -8,8 +8,8 @@ from pathlib import Path
 import numpy as np
 
 from .errors import UserError
-from .generate import noise_rng
 from .noise import NoiseConfig, apply_noise
+from .seeds import noise_rng
 from .shards import DatasetReader, Example, open_dataset
 
 STATUS_COLORS = {

@@ -12,7 +12,7 @@ import click
 import pytest
 
 from benchmark.cli import main as bench_main
-from benchmark.protocol import BenchConfig
+from benchmark.config import BenchConfig
 from legoeca.cli import main as legoeca_main
 from legoeca.generate import GenerateConfig
 from legoeca.noise import DEFAULT_COPIES, DEFAULT_SIGMA, NoiseConfig

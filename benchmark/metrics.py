@@ -27,6 +27,7 @@ import numpy as np
 import pandas as pd
 from scipy.spatial import cKDTree
 
+from benchmark.chamfer import CD_NORMALISER_LDU, CD_SCALE
 from benchmark.errors import BenchError
 
 METRICS_VERSION = "1"
@@ -34,12 +35,6 @@ METRICS_VERSION = "1"
 STATUSES: tuple[str, ...] = ("correct", "position", "rotation", "both")
 
 STEP_KEYS: tuple[str, str] = ("manual", "step")
-
-#: Extent of the 130^3 occupancy grid in LDU (x, y, z); Chamfer coordinates are divided by it.
-CD_NORMALISER_LDU: tuple[float, float, float] = (1300.0, 520.0, 1300.0)
-
-#: Chamfer distances are reported multiplied by this factor (paper, Table 1 caption).
-CD_SCALE = 1e5
 
 PER_PART_COLUMNS: list[str] = [
     "manual",
@@ -181,37 +176,12 @@ def misplacement_rate(df: pd.DataFrame) -> float | None:
     return float((asm & ~cor).sum() / n_right)
 
 
-def chamfer_distance(a: np.ndarray, b: np.ndarray) -> float:
-    """Chamfer distance between two point clouds in LDU, as reported in Table 1 (x 1e5).
-
-    Definition (paper, after Fan et al., CVPR 2017; normalisation from the MEPNet code):
-    CD(A, B) = mean_{a in A} min_{b in B} |a - b|^2 + mean_{b in B} min_{a in A} |a - b|^2,
-    computed after dividing x, y, z by (1300, 520, 1300) LDU (the extent of the occupancy
-    grid), then multiplied by 1e5. Choices: distances are *squared* Euclidean and each
-    direction is a *mean* (not a sum), so the two clouds may have different sizes; the
-    sampling of the clouds (10,000 seeded points per part surface) happens upstream; empty,
-    non-(N, 3) or non-finite input raises ``ValueError``. Identical clouds give 0.
-    """
-    clouds = []
-    for name, cloud in (("a", a), ("b", b)):
-        arr = np.asarray(cloud, dtype=float)
-        if arr.ndim != 2 or arr.shape[1] != 3:
-            raise ValueError(f"chamfer_distance: {name} must have shape (N, 3), got {arr.shape}")
-        if arr.shape[0] == 0:
-            raise ValueError(f"chamfer_distance: point cloud {name} is empty")
-        if not np.isfinite(arr).all():
-            raise ValueError(f"chamfer_distance: point cloud {name} has non-finite coordinates")
-        clouds.append(arr / np.asarray(CD_NORMALISER_LDU))
-    pa, pb = clouds
-    d_ab, _ = cKDTree(pb).query(pa, k=1)
-    d_ba, _ = cKDTree(pa).query(pb, k=1)
-    return float((np.mean(d_ab**2) + np.mean(d_ba**2)) * CD_SCALE)
-
-
 def chamfer_distance_twins(
     a: np.ndarray, b: np.ndarray, a_twin: np.ndarray, b_twin: np.ndarray
 ) -> float:
-    """:func:`chamfer_distance` of ``a`` and ``b``, faster when many points occur in both.
+    """:func:`benchmark.chamfer.chamfer_distance` of ``a`` and ``b``, skipping shared points.
+
+    Superseded by :func:`benchmark.chamfer.manual_chamfer`; kept only for ``protocol._cd``.
 
     ``a_twin[i]`` (bool) promises that ``a[i]`` also occurs, bit for bit, in ``b`` (and
     ``b_twin`` the same for ``b``): its nearest-neighbour distance is 0 and is not searched.

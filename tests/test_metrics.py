@@ -13,7 +13,6 @@ from benchmark.metrics import (
     METRICS_VERSION,
     PER_PART_COLUMNS,
     STATUSES,
-    chamfer_distance,
     component_accuracy,
     confusion,
     correction_rate,
@@ -130,38 +129,6 @@ def test_score_structure_and_values() -> None:
     assert m["corrected"]["cr"] == pytest.approx(2 / 3)
     assert m["assembler"]["cd"] == 28.98 and m["corrected"]["cd"] == 12.61
     assert score(table())["corrected"]["cd"] is None
-
-
-def test_chamfer_identical_is_zero() -> None:
-    rng = np.random.default_rng(0)
-    pts = rng.uniform(-200, 200, size=(500, 3))
-    assert chamfer_distance(pts, pts) == 0.0
-    assert chamfer_distance(pts, pts[::-1].copy()) == 0.0
-
-
-def test_chamfer_shifted_pair_hand_value() -> None:
-    a = np.array([[0.0, 0.0, 0.0], [130.0, 0.0, 0.0]])
-    # y is divided by 520: a 52 LDU shift is 0.1, squared 0.01, both directions -> 0.02 * 1e5.
-    assert chamfer_distance(a, a + [0.0, 52.0, 0.0]) == pytest.approx(2000.0)
-    # x is divided by 1300: the same 52 LDU is 0.04, squared 0.0016 -> 0.0032 * 1e5.
-    assert chamfer_distance(a[:1], a[:1] + [52.0, 0.0, 0.0]) == pytest.approx(320.0)
-
-
-def test_chamfer_uses_means_so_sizes_may_differ() -> None:
-    a = np.array([[0.0, 0.0, 0.0]])
-    b = np.array([[0.0, 0.0, 0.0], [13.0, 0.0, 0.0]])
-    # a->b: 0; b->a: mean(0, 0.01**2) = 5e-5 -> 5.0 after x 1e5; symmetric.
-    assert chamfer_distance(a, b) == pytest.approx(5.0)
-    assert chamfer_distance(b, a) == pytest.approx(5.0)
-
-
-def test_chamfer_rejects_bad_input() -> None:
-    with pytest.raises(ValueError, match="empty"):
-        chamfer_distance(np.zeros((0, 3)), np.zeros((4, 3)))
-    with pytest.raises(ValueError, match="shape"):
-        chamfer_distance(np.zeros((4, 2)), np.zeros((4, 3)))
-    with pytest.raises(ValueError, match="non-finite"):
-        chamfer_distance(np.full((1, 3), np.nan), np.zeros((4, 3)))
 
 
 def test_confusion_counts() -> None:

@@ -9,9 +9,10 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from benchmark.chamfer import chamfer_distance
 from benchmark.correctors.base import StepView
 from benchmark.errors import BenchError
-from benchmark.metrics import chamfer_distance, chamfer_distance_twins
+from benchmark.metrics import chamfer_distance_twins
 from benchmark.protocol import (
     BENCH_SEED_BASE,
     BenchConfig,

@@ -32,11 +32,9 @@ class PointTree:
 
     points: np.ndarray  # (N, 3), in tree order (each leaf's points are contiguous)
     index: np.ndarray  # (N,) original row of each tree-order point: a spatially coherent order
-    lo: np.ndarray  # (nodes, 3) tight box of each node's points
-    hi: np.ndarray
-    start: np.ndarray  # (nodes,) first tree-order point of the node
-    end: np.ndarray  # (nodes,) one past its last point
-    child: np.ndarray  # (nodes,) first child (the second is child + 1), -1 for a leaf
+    box: np.ndarray  # (nodes, 6) tight box of each node's points: low x, y, z, high x, y, z
+    node: np.ndarray  # (nodes, 3) first child (the second is next; -1: a leaf), first point,
+    #                   one past the last point (tree order); packed with box for the cache
     depth: int
 
     @classmethod
@@ -61,9 +59,7 @@ class PointTree:
         rows = np.arange(len(q)) if visit is None else np.asarray(visit, dtype=np.int64)
         if rows.size and (rows.min() < 0 or rows.max() >= len(q)):
             raise ValueError("visit lists a row outside the queries")
-        return _query(
-            self.points, self.lo, self.hi, self.start, self.end, self.child, self.depth, q, rows
-        )
+        return _query(self.points, self.box, self.node, self.depth, q, rows)
 
 
 @njit(cache=True)
@@ -72,46 +68,43 @@ def _build(pts, leaf_size, max_depth):  # pragma: no cover - compiled
     w = pts.copy()
     perm = np.arange(n)
     cap = 2 * (n // max(leaf_size // 2, 1)) + 3
-    lo = np.empty((cap, 3))
-    hi = np.empty((cap, 3))
-    start = np.empty(cap, np.int64)
-    end = np.empty(cap, np.int64)
-    child = np.full(cap, -1, np.int64)
+    box = np.empty((cap, 6))
+    info = np.full((cap, 3), -1, np.int64)  # child, start, end
     level = np.zeros(cap, np.int64)
     stack = np.empty(max_depth + 2, np.int64)
     nodes = 1
-    start[0] = 0
-    end[0] = n
+    info[0, 1] = 0
+    info[0, 2] = n
     stack[0] = 0
     sp = 1
     depth = 0
     while sp > 0:
         sp -= 1
         node = stack[sp]
-        s = start[node]
-        e = end[node]
+        s = info[node, 1]
+        e = info[node, 2]
         depth = max(depth, level[node])
         for d in range(3):
-            lo[node, d] = np.inf
-            hi[node, d] = -np.inf
+            box[node, d] = np.inf
+            box[node, d + 3] = -np.inf
         for i in range(s, e):
             for d in range(3):
                 v = w[i, d]
-                if v < lo[node, d]:
-                    lo[node, d] = v
-                if v > hi[node, d]:
-                    hi[node, d] = v
+                if v < box[node, d]:
+                    box[node, d] = v
+                if v > box[node, d + 3]:
+                    box[node, d + 3] = v
         if e - s <= leaf_size or level[node] >= max_depth or nodes + 2 > cap:
             continue
         dim = 0
-        width = hi[node, 0] - lo[node, 0]
+        width = box[node, 3] - box[node, 0]
         for d in range(1, 3):
-            if hi[node, d] - lo[node, d] > width:
-                width = hi[node, d] - lo[node, d]
+            if box[node, d + 3] - box[node, d] > width:
+                width = box[node, d + 3] - box[node, d]
                 dim = d
         if not width > 0.0:
             continue  # all points equal: one leaf
-        mid = lo[node, dim] + 0.5 * width
+        mid = box[node, dim] + 0.5 * width
         i = s
         j = e - 1
         while i <= j:
@@ -130,11 +123,11 @@ def _build(pts, leaf_size, max_depth):  # pragma: no cover - compiled
             continue  # the midpoint rounded onto an end: keep the node as a leaf
         left = nodes
         nodes += 2
-        child[node] = left
-        start[left] = s
-        end[left] = i
-        start[left + 1] = i
-        end[left + 1] = e
+        info[node, 0] = left
+        info[left, 1] = s
+        info[left, 2] = i
+        info[left + 1, 1] = i
+        info[left + 1, 2] = e
         level[left] = level[node] + 1
         level[left + 1] = level[node] + 1
         stack[sp] = left
@@ -143,38 +136,35 @@ def _build(pts, leaf_size, max_depth):  # pragma: no cover - compiled
     return (
         w,
         perm,
-        lo[:nodes].copy(),
-        hi[:nodes].copy(),
-        start[:nodes].copy(),
-        end[:nodes].copy(),
-        child[:nodes].copy(),
+        box[:nodes].copy(),
+        info[:nodes].copy(),
         depth,
     )
 
 
 @njit(inline="always")
-def _box_sq(q0, q1, q2, lo, hi, node):  # pragma: no cover - compiled
+def _box_sq(q0, q1, q2, box, node):  # pragma: no cover - compiled
     s = 0.0
-    g = lo[node, 0] - q0
+    g = box[node, 0] - q0
     if g <= 0.0:
-        g = q0 - hi[node, 0]
+        g = q0 - box[node, 3]
     if g > 0.0:
         s += g * g
-    g = lo[node, 1] - q1
+    g = box[node, 1] - q1
     if g <= 0.0:
-        g = q1 - hi[node, 1]
+        g = q1 - box[node, 4]
     if g > 0.0:
         s += g * g
-    g = lo[node, 2] - q2
+    g = box[node, 2] - q2
     if g <= 0.0:
-        g = q2 - hi[node, 2]
+        g = q2 - box[node, 5]
     if g > 0.0:
         s += g * g
     return s
 
 
 @njit(cache=True)
-def _query(pts, lo, hi, start, end, child, depth, queries, rows):  # pragma: no cover - compiled
+def _query(pts, box, info, depth, queries, rows):  # pragma: no cover - compiled
     out = np.zeros(queries.shape[0])
     stack = np.empty(depth + 2, np.int64)
     prev = -1
@@ -196,11 +186,11 @@ def _query(pts, lo, hi, start, end, child, depth, queries, rows):  # pragma: no 
         while sp > 0:
             sp -= 1
             node = stack[sp]
-            if _box_sq(q0, q1, q2, lo, hi, node) >= best:
+            if _box_sq(q0, q1, q2, box, node) >= best:
                 continue
-            left = child[node]
+            left = info[node, 0]
             if left < 0:
-                for i in range(start[node], end[node]):
+                for i in range(info[node, 1], info[node, 2]):
                     a = q0 - pts[i, 0]
                     b = q1 - pts[i, 1]
                     c = q2 - pts[i, 2]
@@ -209,8 +199,8 @@ def _query(pts, lo, hi, start, end, child, depth, queries, rows):  # pragma: no 
                         best = d2
                         found = i
             else:  # nearer child on top of the stack, so it is searched first
-                dl = _box_sq(q0, q1, q2, lo, hi, left)
-                dr = _box_sq(q0, q1, q2, lo, hi, left + 1)
+                dl = _box_sq(q0, q1, q2, box, left)
+                dr = _box_sq(q0, q1, q2, box, left + 1)
                 if dl <= dr:
                     if dr < best:
                         stack[sp] = left + 1

@@ -35,9 +35,9 @@ from typing import Any
 
 from benchmark.answers import check_answer
 from benchmark.chains import ALONE, CHAINS, CORRECTED, SHOWN, Chain
+from benchmark.chamfer import manual_chamfer
 from benchmark.config import BenchConfig
 from benchmark.correctors.base import StepTruth, StepView, uses_ground_truth
-from benchmark.shape_cd import final_shape_cd
 from benchmark.sources import manual_id, with_image_size
 from benchmark.views import opaque_manual_id, step_view
 from legoeca.assembly import Assembly, Placement, Pose
@@ -45,7 +45,7 @@ from legoeca.labels import Label, match_and_label
 from legoeca.manual import Manual
 from legoeca.noise import NoiseConfig, apply_noise
 from legoeca.plugins import name_of
-from legoeca.seeds import bench_noise_rng, corrector_seed
+from legoeca.seeds import bench_noise_rng, cd_sampling_seed, corrector_seed
 from legoeca.step import Prediction, assemble, listed_parts
 from legoeca.tools import Tools
 
@@ -124,9 +124,8 @@ def run_manual(manual: Manual, config: BenchConfig, tools: Tools, corrector: Any
                 _row(mid, k, i, gt, {c: labels[c][i] for c in CHAINS}, statuses[i], valid[i])
             )
     truth_shape = Assembly.from_placements(manual.placements, catalog, check=False)
-    cd = final_shape_cd(
-        truth_shape, history["alone"], history["corrected"], config.points_per_part, config.seed
-    )
+    shapes = {"assembler": history["alone"], "corrected": history["corrected"]}
+    cd = manual_chamfer(truth_shape, shapes, config.points_per_part, cd_sampling_seed(config.seed))
     return ManualResult(
         manual_id(manual),
         rows,

@@ -12,7 +12,6 @@ import pytest
 from benchmark.config import BenchConfig
 from benchmark.correctors.base import StepView
 from benchmark.errors import BenchError
-from benchmark.metrics import chamfer_distance, chamfer_distance_twins
 from benchmark.runner import run_benchmark, run_metrics
 from benchmark.sources import generated_manuals
 from legoeca.assembly import Placement, Pose
@@ -220,15 +219,6 @@ def test_bench_seeds_are_disjoint_from_training_seeds():
     assert len(set(seeds) | set(bench_manual_seeds(5, 3))) == 10
     with pytest.raises(BenchError):
         generated_manuals(0, 0)
-
-
-def test_chamfer_twins_is_exact():
-    rng = np.random.default_rng(0)
-    a = rng.normal(size=(300, 3)) * 100
-    b = np.concatenate([a[:200], rng.normal(size=(50, 3)) * 100])
-    twins_a = np.arange(300) < 200
-    twins_b = np.arange(250) < 200
-    assert chamfer_distance_twins(a, b, twins_a, twins_b) == chamfer_distance(a, b)
 
 
 def test_bad_corrector_answers_are_errors(manuals):

@@ -19,7 +19,7 @@ from ..assembly import Assembly, Placement, Pose
 from ..camera import Camera
 from ..parts import Part
 from .base import StepInput
-from .evidence import Evidence, level_index
+from .evidence import Before, Evidence, level_index
 from .lifting import connection_candidates, ground_candidates
 from .scoring import Footprint, footprint, score_points
 from .templates import HALF_UNITS_LDU, Projection, Template, render_template
@@ -52,7 +52,7 @@ class _Step:
     ev: Evidence
     proj: Projection
     maps: dict[int, np.ndarray]  # LDraw colour -> evidence (levels, h * w) in -1..1
-    lines: np.ndarray  # (1, h * w) line evidence in -1..1
+    lines: np.ndarray | None  # (1, h * w) line evidence in -1..1 (if edge_weight)
 
 
 class DefaultAssembler:
@@ -69,6 +69,7 @@ class DefaultAssembler:
         self._renderer = renderer
         self._owns_renderer = False
         self._templates: dict[tuple, Template] = {}
+        self._last_before: tuple | None = None
 
     # -- lifetime -------------------------------------------------------------------------------
     def close(self) -> None:
@@ -101,27 +102,26 @@ class DefaultAssembler:
         work_cam = replace(
             cam, width=max(1, round(cam.width * scale)), height=max(1, round(cam.height * scale))
         )
-        before = self._render_before(step.shape, cam)
         ev = Evidence.build(
             step.image,
-            before.color,
-            before.depth,
-            (work_cam.width, work_cam.height),
+            self._before(step.shape, cam, (work_cam.width, work_cam.height)),
             cfg.blur,
             cfg.tau_color,
             cfg.tau_change,
-            cfg.edge_sigma,
+            cfg.edge_sigma if cfg.edge_weight else None,
             cfg.tau_edge,
             round(cfg.roi_margin * work_cam.width / 512),
         )
         maps = {c: ev.score_maps(c) for c in sorted({p.color for p in step.parts})}
-        return _Step(step, ev, Projection.of(work_cam), maps, ev.edges.reshape(1, -1))
+        lines = None if ev.edges is None else ev.edges.reshape(1, -1)
+        return _Step(step, ev, Projection.of(work_cam), maps, lines)
 
     def _greedy(self, ctx: _Step) -> tuple[list[np.ndarray], list[bool]]:
         """Place parts one at a time, the best-scoring part type first; a placed part's pixels
         stop counting for later parts of its colour."""
         parts = ctx.step.parts
-        maps = {c: m.copy() for c, m in ctx.maps.items()}
+        maps = dict(ctx.maps)  # a colour's table is copied before a placed part changes it
+        copied: set[int] = set()
         depth = ctx.ev.depth.copy()
         shape = ctx.step.shape.copy()
         rows: list[np.ndarray | None] = [None] * len(parts)
@@ -140,7 +140,11 @@ class DefaultAssembler:
             rows[i], valid[i] = row, ok
             remaining.remove(i)
             fp = self._footprint(ctx, pid, row, maps[col], depth)
-            _explain(maps[col], fp, depth)
+            later = any(parts[j].color == col for j in remaining)
+            if later and col not in copied:
+                maps[col] = maps[col].copy()
+                copied.add(col)
+            _explain(maps[col] if later else None, fp, depth)
             shape.add(Placement(pid, _pose(row), col), check=False)
         return [r for r in rows if r is not None], valid
 
@@ -227,15 +231,23 @@ class DefaultAssembler:
             self._owns_renderer = True
         return self._renderer
 
-    def _render_before(self, shape: Assembly, cam: Camera):
-        """Colour and depth of the shape before, at the renderer's size."""
+    def _before(self, shape: Assembly, cam: Camera, size: tuple[int, int]) -> Before:
+        """The render of the shape before at the working size: drawn once for the noisy
+        copies of a step (the last shape seen is kept, keyed on its placements and camera)."""
+        key = (tuple(shape.placements), cam, size)
+        hit = self._last_before
+        if hit is not None and hit[0] == key and hit[1] is shape.catalog:
+            return hit[2]
         from ..scene import scene_items
 
         r = self._renderer_for(cam)
         rcam = replace(cam, width=r.width, height=r.height)
-        return r.render(
+        res = r.render(
             scene_items(shape.placements, shape.catalog), rcam, color=True, masks=False, depth=True
         )
+        before = Before.of(res.color, res.depth, size)
+        self._last_before = (key, shape.catalog, before)
+        return before
 
     def _template(self, part: Part, yaw: int, cam: Camera) -> tuple[Template, np.ndarray]:
         """The part's template for this view direction (drawn once, then cached) and the

@@ -52,6 +52,30 @@ def resample_depth(depth: np.ndarray, width: int, height: int) -> np.ndarray:
     return np.where(np.isfinite(far), far, 0.0).astype(np.float32)
 
 
+@dataclass(frozen=True)
+class Before:
+    """The clean render of the shape before at the working size, with what the noise estimate
+    needs of it: the same for every noisy copy of a step, so an assembler may reuse it."""
+
+    color: np.ndarray  # (h, w, 3) float32, not blurred
+    depth: np.ndarray  # (h, w) float32 eye distance (0 background)
+    whole: bool  # colour values are whole numbers (an unresampled 8-bit render)
+    back: np.ndarray  # (h, w) bool: white background
+    mid: np.ndarray  # (h, w) bool: mid-tone pixels
+
+    @classmethod
+    def of(cls, color: np.ndarray, depth: np.ndarray, size: tuple[int, int]) -> Before:
+        """Resample a render (colour, depth) to `size` (w, h)."""
+        w, h = size
+        col = resample(color, w, h)
+        luma = col @ LUMA
+        whole = color.dtype == np.uint8 and color.shape[:2] == (h, w)
+        arrays = (col, resample_depth(depth, w, h), luma > 254.5, (luma > 40) & (luma < 215))
+        for a in arrays:
+            a.setflags(write=False)  # shared by the copies of a step
+        return cls(arrays[0], arrays[1], whole, arrays[2], arrays[3])
+
+
 @dataclass
 class Evidence:
     """The working-resolution image, the render of the shape before, and the change map."""
@@ -61,7 +85,7 @@ class Evidence:
     before_fg: np.ndarray  # (h, w) float32: 1 where the shape before covers the pixel
     depth: np.ndarray  # (h, w) float32 eye distance of the shape before (0 background)
     changed: np.ndarray  # (h, w) float32 in 0..1
-    edges: np.ndarray  # (h, w) float32 in -1..1: +1 on drawn lines and colour steps
+    edges: np.ndarray | None  # (h, w) float32 in -1..1: +1 on drawn lines (None: not asked)
     tau_color: float
     roi: tuple[int, int, int, int]  # rows r0:r1, cols c0:c1 around the changed pixels
 
@@ -69,33 +93,36 @@ class Evidence:
     def build(
         cls,
         image: np.ndarray,
-        before_color: np.ndarray,
-        before_depth: np.ndarray,
-        size: tuple[int, int],
+        before: Before,
         blur: float,
         tau_color: float,
         tau_change: float,
-        edge_sigma: float,
+        edge_sigma: float | None,
         tau_edge: float,
         roi_margin: int,
     ) -> Evidence:
-        """Resample both images to `size` (w, h), blur them, and measure the change and the
-        line response (|Laplacian of Gaussian| of the luma, as MEPNet's edge input)."""
-        w, h = size
+        """Resample the image to the size of `before`, blur both, and measure the change and,
+        unless `edge_sigma` is None, the line response (|Laplacian of Gaussian| of the luma, as
+        MEPNet's edge input)."""
+        h, w = before.depth.shape
         img = resample(image, w, h)
-        bef = resample(before_color, w, h)
-        log = np.abs(gaussian_laplace(img @ LUMA, edge_sigma, mode="nearest"))
-        edges = 1.0 - 2.0 * np.exp(-(log * log) / np.float32(2.0 * tau_edge * tau_edge))
+        edges = None
+        if edge_sigma is not None:
+            log = np.abs(gaussian_laplace(img @ LUMA, edge_sigma, mode="nearest"))
+            edges = 1.0 - 2.0 * np.exp(-(log * log) / np.float32(2.0 * tau_edge * tau_edge))
+            edges = edges.astype(np.float32)
         # noise adaptation: blur more and widen the matches the noisier the image looks
-        sigma = noise_sigma(img, bef)
+        whole = before.whole and image.dtype == np.uint8 and image.shape[:2] == (h, w)
+        sigma = noise_sigma(img, before.color, before.back, before.mid, whole)
         blur = max(blur, min(sigma / NOISE_PER_BLUR_PX, MAX_BLUR))
         left = sigma * (1.0 if blur < 0.3 else 1.0 / (2.0 * np.sqrt(np.pi) * blur))
         tau_color = float(np.hypot(tau_color, NOISE_TAU_GAIN * left))
         tau_change = float(np.hypot(tau_change, NOISE_TAU_GAIN * left))
+        bef = before.color
         if blur > 0:
             img = gaussian_filter(img, (blur, blur, 0), mode="nearest")
             bef = gaussian_filter(bef, (blur, blur, 0), mode="nearest")
-        depth = resample_depth(before_depth, w, h)
+        depth = before.depth
         diff = img - bef
         d2 = np.einsum("hwc,hwc->hw", diff, diff)
         changed = 1.0 - np.exp(-d2 / np.float32(2.0 * tau_change * tau_change))
@@ -105,7 +132,7 @@ class Evidence:
             (depth > 0).astype(np.float32),
             depth,
             changed.astype(np.float32),
-            edges.astype(np.float32),
+            edges,
             tau_color,
             _roi(changed > 0.5, roi_margin),
         )
@@ -120,40 +147,68 @@ class Evidence:
         """
         c = np.array(rgb(color_code), np.float32) * 255.0
         h, w = self.changed.shape
-        out = np.full((len(LEVELS), h, w), -1.0, np.float32)
+        out = np.empty((len(LEVELS), h, w), np.float32)
         r0, r1, c0, c1 = self.roi
         if r1 <= r0 or c1 <= c0:
+            out.fill(-1.0)
             return out.reshape(len(LEVELS), -1)
+        out[:, :r0], out[:, r1:], out[:, r0:r1, :c0], out[:, r0:r1, c1:] = -1.0, -1.0, -1.0, -1.0
         ch = self.changed[r0:r1, c0:c1]
         weight = 2.0 * ch + (1.0 - ch) * self.before_fg[r0:r1, c0:c1]
         img = self.image[r0:r1, c0:c1]
-        # |I - k c|^2 = |I|^2 - 2 k (I . c) + k^2 |c|^2, so each level costs a few array ops
+        # |I - k c|^2 = |I|^2 - 2 k (I . c) + k^2 |c|^2, so each level costs a few array ops,
+        # done in place: m = exp((|I|^2 - 2k I.c + k^2 |c|^2) inv), evidence = m weight - 1
         sq = np.einsum("hwc,hwc->hw", img, img)
         dot = img @ c
         cc = float(c @ c)
         inv = np.float32(-1.0 / (2.0 * self.tau_color * self.tau_color))
+        m = np.empty_like(sq)
         for i, k in enumerate(LEVELS):
-            d2 = sq - np.float32(2.0 * k) * dot + np.float32(k * k * cc)
-            m = np.exp(d2 * inv)
-            out[i, r0:r1, c0:c1] = m * weight - 1.0
+            np.multiply(dot, np.float32(2.0 * k), out=m)
+            np.subtract(sq, m, out=m)
+            m += np.float32(k * k * cc)
+            m *= inv
+            np.exp(m, out=m)
+            level = out[i, r0:r1, c0:c1]
+            np.multiply(m, weight, out=level)
+            level -= np.float32(1.0)
         return out.reshape(len(LEVELS), -1)
 
 
-def noise_sigma(image: np.ndarray, before: np.ndarray) -> float:
+def noise_sigma(
+    image: np.ndarray, before: np.ndarray, back: np.ndarray, mid: np.ndarray, whole: bool
+) -> float:
     """Robust estimate of the per-channel noise sigma of `image` (0..255 units) from its
-    residual against the clean render of the shape before. On the white background the
-    positive half of the noise is clipped away, so the 75th percentile of |residual| there is
-    the median of |noise| (0.674 sigma); elsewhere the 25th percentile of |residual| over
-    mid-tone parts (0.319 sigma), which tolerates the pixels the new parts changed."""
-    luma = before @ LUMA
-    back = luma > 254.5
+    residual against the clean render of the shape before. On the white background (`back`)
+    the positive half of the noise is clipped away, so the 75th percentile of |residual| there
+    is the median of |noise| (0.674 sigma); elsewhere the 25th percentile of |residual| over
+    mid-tone parts (`mid`, 0.319 sigma), which tolerates the pixels the new parts changed.
+    `whole`: both images hold whole numbers 0..255, so the percentile is read off a histogram
+    (the same value as `np.percentile`, without sorting)."""
     if back.sum() >= 2000:
-        r = np.abs(image[back] - before[back])
-        return float(np.percentile(r, 75) / 0.6745)
-    mid = (luma > 40) & (luma < 215)
+        return float(_percentile(image, before, back, 75, whole) / 0.6745)
     if mid.sum() >= 500:
-        return float(np.percentile(np.abs(image[mid] - before[mid]), 25) / 0.3186)
+        return float(_percentile(image, before, mid, 25, whole) / 0.3186)
     return 0.0
+
+
+def _percentile(
+    image: np.ndarray, before: np.ndarray, mask: np.ndarray, q: int, whole: bool
+) -> np.float32:
+    """`np.percentile(|image - before|[mask], q)` (float32, linear interpolation)."""
+    r = np.abs(image[mask] - before[mask])
+    if not whole:
+        return np.percentile(r, q)
+    counts = np.cumsum(np.bincount(r.astype(np.int64).ravel(), minlength=256))
+    n = int(counts[-1])
+    # numpy's "linear" method: the virtual index (n - 1) q / 100 between two order statistics
+    virtual = (n - 1) * (q / 100)
+    lo = min(int(np.floor(virtual)), n - 1)
+    hi = min(lo + 1, n - 1)
+    t = virtual - lo if virtual < n - 1 else 0.0
+    a, b = (np.float32(np.searchsorted(counts, i, side="right")) for i in (lo, hi))
+    diff = b - a
+    return b - diff * (1 - t) if t >= 0.5 else a + diff * t
 
 
 def _roi(mask: np.ndarray, margin: int) -> tuple[int, int, int, int]:

@@ -21,7 +21,7 @@ from ..parts import Part
 from .base import StepInput
 from .evidence import Before, Evidence, level_index
 from .lifting import connection_candidates, ground_candidates
-from .scoring import Footprint, footprint, score_points
+from .scoring import Footprint, footprint, pad, score_points
 from .templates import HALF_UNITS_LDU, Projection, Template, render_template
 
 
@@ -51,8 +51,9 @@ class _Step:
     step: StepInput
     ev: Evidence
     proj: Projection
-    maps: dict[int, np.ndarray]  # LDraw colour -> evidence (levels, h * w) in -1..1
-    lines: np.ndarray | None  # (1, h * w) line evidence in -1..1 (if edge_weight)
+    maps: dict[int, np.ndarray]  # LDraw colour -> evidence (levels, padded h * w) in -1..1
+    lines: np.ndarray | None  # (1, padded h * w) line evidence in -1..1 (if edge_weight)
+    depth: np.ndarray  # (h + 2, w + 2) eye distance of the shape before, padded with 0
 
 
 class DefaultAssembler:
@@ -113,8 +114,9 @@ class DefaultAssembler:
             round(cfg.roi_margin * work_cam.width / 512),
         )
         maps = {c: ev.score_maps(c) for c in sorted({p.color for p in step.parts})}
-        lines = None if ev.edges is None else ev.edges.reshape(1, -1)
-        return _Step(step, ev, Projection.of(work_cam), maps, lines)
+        lines = None if ev.edges is None else pad(ev.edges[None], -1.0)
+        depth = pad(ev.depth, 0.0).reshape(ev.depth.shape[0] + 2, -1)
+        return _Step(step, ev, Projection.of(work_cam), maps, lines, depth)
 
     def _greedy(self, ctx: _Step) -> tuple[list[np.ndarray], list[bool]]:
         """Place parts one at a time, the best-scoring part type first; a placed part's pixels
@@ -122,7 +124,7 @@ class DefaultAssembler:
         parts = ctx.step.parts
         maps = dict(ctx.maps)  # a colour's table is copied before a placed part changes it
         copied: set[int] = set()
-        depth = ctx.ev.depth.copy()
+        depth = ctx.depth.copy()
         shape = ctx.step.shape.copy()
         rows: list[np.ndarray | None] = [None] * len(parts)
         valid = [False] * len(parts)
@@ -163,7 +165,7 @@ class DefaultAssembler:
                     if j != i
                 ]
                 shape = ctx.step.shape.copy()
-                depth = ctx.ev.depth.copy()
+                depth = ctx.depth.copy()
                 for o in others:
                     shape.add(o, check=False)
                     fp = self._footprint(
@@ -192,7 +194,7 @@ class DefaultAssembler:
         """Evidence summed over the pixels the step's parts cover, each pixel counted once for
         the part nearest the eye there (the way the image shows them)."""
         fps = [
-            self._footprint(ctx, sp.part_id, row, ctx.maps[sp.color], ctx.ev.depth)
+            self._footprint(ctx, sp.part_id, row, ctx.maps[sp.color], ctx.depth)
             for sp, row in zip(ctx.step.parts, rows, strict=True)
         ]
         flat = np.concatenate([fp.pixels for fp in fps])
@@ -280,7 +282,7 @@ class DefaultAssembler:
         if not len(poses):
             poses, votes = ground_candidates(
                 ctx.proj,
-                evidence.max(axis=0).reshape(ctx.ev.depth.shape),
+                evidence.max(axis=0).reshape(ctx.depth.shape)[1:-1, 1:-1],
                 part,
                 yaws,
                 cfg.ground_radius,

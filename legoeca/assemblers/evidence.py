@@ -138,8 +138,9 @@ class Evidence:
         )
 
     def score_maps(self, color_code: int) -> np.ndarray:
-        """Evidence (len(LEVELS), h * w) in -1..1 that a new part of this LDraw colour, shaded
-        to each brightness level, shows at each pixel.
+        """Evidence (len(LEVELS), (h + 2) * (w + 2)) in -1..1 that a new part of this LDraw
+        colour, shaded to each brightness level, shows at each pixel, padded by a border of
+        -1 (`scoring.pad`).
 
         +1: the pixel matches and changed; 0: it matches but is unchanged over an old part (an
         old part of the same colour may look the same); -1: no match, or unchanged background.
@@ -147,11 +148,13 @@ class Evidence:
         """
         c = np.array(rgb(color_code), np.float32) * 255.0
         h, w = self.changed.shape
-        out = np.empty((len(LEVELS), h, w), np.float32)
+        padded = np.empty((len(LEVELS), h + 2, w + 2), np.float32)
         r0, r1, c0, c1 = self.roi
         if r1 <= r0 or c1 <= c0:
-            out.fill(-1.0)
-            return out.reshape(len(LEVELS), -1)
+            padded.fill(-1.0)
+            return padded.reshape(len(LEVELS), -1)
+        out = padded[:, 1:-1, 1:-1]
+        padded[:, :, 0], padded[:, :, -1], padded[:, 0], padded[:, -1] = -1.0, -1.0, -1.0, -1.0
         out[:, :r0], out[:, r1:], out[:, r0:r1, :c0], out[:, r0:r1, c1:] = -1.0, -1.0, -1.0, -1.0
         ch = self.changed[r0:r1, c0:c1]
         weight = 2.0 * ch + (1.0 - ch) * self.before_fg[r0:r1, c0:c1]
@@ -172,7 +175,7 @@ class Evidence:
             level = out[i, r0:r1, c0:c1]
             np.multiply(m, weight, out=level)
             level -= np.float32(1.0)
-        return out.reshape(len(LEVELS), -1)
+        return padded.reshape(len(LEVELS), -1)
 
 
 def noise_sigma(
@@ -196,19 +199,34 @@ def _percentile(
     image: np.ndarray, before: np.ndarray, mask: np.ndarray, q: int, whole: bool
 ) -> np.float32:
     """`np.percentile(|image - before|[mask], q)` (float32, linear interpolation)."""
-    r = np.abs(image[mask] - before[mask])
     if not whole:
-        return np.percentile(r, q)
-    counts = np.cumsum(np.bincount(r.astype(np.int64).ravel(), minlength=256))
-    n = int(counts[-1])
+        return np.percentile(np.abs(image[mask] - before[mask]), q)
+    # |residual| as bytes, 255 outside the mask: below 255 a count sees the masked pixels only
+    r = np.where(mask[..., None], np.abs(image - before).astype(np.uint8), np.uint8(255))
+    n = 3 * int(np.count_nonzero(mask))
     # numpy's "linear" method: the virtual index (n - 1) q / 100 between two order statistics
     virtual = (n - 1) * (q / 100)
     lo = min(int(np.floor(virtual)), n - 1)
     hi = min(lo + 1, n - 1)
     t = virtual - lo if virtual < n - 1 else 0.0
-    a, b = (np.float32(np.searchsorted(counts, i, side="right")) for i in (lo, hi))
+    a = _order_statistic(r, lo)
+    b = a if np.count_nonzero(r <= a) > hi or a == 255 else _order_statistic(r, hi, a)
+    a, b = np.float32(a), np.float32(b)
     diff = b - a
     return b - diff * (1 - t) if t >= 0.5 else a + diff * t
+
+
+def _order_statistic(r: np.ndarray, i: int, low: int = 0) -> int:
+    """The i-th smallest (from 0) value of the bytes `r` below 255 (255 if there are not
+    more than i of them), by bisection on counts; `low`: a known lower bound."""
+    lo, hi = low, 255
+    while lo < hi:
+        mid = (lo + hi) // 2
+        if np.count_nonzero(r <= mid) > i:
+            hi = mid
+        else:
+            lo = mid + 1
+    return lo
 
 
 def _roi(mask: np.ndarray, margin: int) -> tuple[int, int, int, int]:

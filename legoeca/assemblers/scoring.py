@@ -5,6 +5,10 @@ Evidence is a flat table: for surface points, one row of pixels per brightness l
 evidence under its template's projected points, counting only points that the shape so far
 does not hide (depth test against the working depth map); points that fall outside the
 image count as contradicting evidence (-1).
+
+Tables and depth maps are padded: a border of one pixel (evidence -1, depth 0, see `pad`)
+lies around the working image, and a point outside the image reads the border, so no
+inside-the-image mask is needed. Flat pixel indices are indices of the padded image.
 """
 
 from __future__ import annotations
@@ -26,24 +30,43 @@ class Footprint:
     values: np.ndarray  # (K,) float32
 
 
+def pad(maps: np.ndarray, value: float) -> np.ndarray:
+    """(..., h, w) maps with a one-pixel border of `value`, as (..., (h + 2) * (w + 2))."""
+    width = [(0, 0)] * (maps.ndim - 2) + [(1, 1), (1, 1)]
+    out = np.pad(maps, width, constant_values=value)
+    return out.reshape(*maps.shape[:-2], -1)
+
+
 def _project(
-    points: np.ndarray, poses: np.ndarray, proj: Projection, shape: tuple[int, int]
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Flat pixel index (C, N), inside-image mask (C, N) and depth (C, N) of every point."""
-    h, w = shape
+    points: np.ndarray,
+    poses: np.ndarray,
+    proj: Projection,
+    shape: tuple[int, int],
+    inside: bool = False,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    """Flat padded pixel index (C, N), depth (C, N) and, if `inside`, the inside-the-image
+    mask (C, N) of every point; `shape` is the padded (h + 2, w + 2). A point outside the
+    image lands on the border."""
+    h, w = shape[0] - 2, shape[1] - 2
     t = poses[:, :3].astype(np.float64) * HALF_UNITS_LDU
     uv = proj.pixels(points)
     shift = t @ proj.a.T
-    cols = np.floor(uv[None, :, 0] + shift[:, None, 0]).astype(np.int64)
-    rows = np.floor(uv[None, :, 1] + shift[:, None, 1]).astype(np.int64)
-    inside = (cols >= 0) & (cols < w) & (rows >= 0) & (rows < h)
-    flat = np.clip(rows, 0, h - 1) * w + np.clip(cols, 0, w - 1)
+    cols = np.floor(uv[None, :, 0] + shift[:, None, 0])
+    rows = np.floor(uv[None, :, 1] + shift[:, None, 1])
+    np.clip(cols, -1, w, out=cols)
+    np.clip(rows, -1, h, out=rows)
+    mask = ((cols >= 0) & (cols < w) & (rows >= 0) & (rows < h)) if inside else None
+    rows += 1
+    rows *= w + 2
+    rows += cols + 1
+    flat = rows.astype(np.int64)
     depth = (proj.depth(points)[None, :] + (t @ proj.a_depth)[:, None]).astype(np.float32)
-    return flat, inside, depth
+    return flat, depth, mask
 
 
 def _visible(flat: np.ndarray, depth: np.ndarray, depth_map: np.ndarray, tol: float) -> np.ndarray:
-    """Whether each point is in front of (or level with) what the shape so far shows."""
+    """Whether each point is in front of (or level with) what the shape so far shows (always
+    on the border, where the depth map is 0)."""
     scene = depth_map.ravel()[flat]
     return (scene == 0) | (depth <= scene + np.float32(tol))
 
@@ -59,16 +82,17 @@ def score_points(
     chunk: int = 1024,
 ) -> np.ndarray:
     """Evidence summed (C,) under `points` placed at each pose row (hx, y, hz, yaw); point i
-    reads row `rows[i]` of the flat evidence `table` (L, h * w)."""
+    reads row `rows[i]` of the padded evidence `table` (L, (h + 2) * (w + 2)); `depth_map` is
+    padded (h + 2, w + 2)."""
     out = np.zeros(len(poses), np.float32)
     if not len(points):
         return out
     flat_table = table.ravel()
     offset = (np.asarray(rows, np.int64) * table.shape[1])[None, :]
     for s in range(0, len(poses), chunk):
-        flat, inside, depth = _project(points, poses[s : s + chunk], proj, depth_map.shape)
-        e = np.where(inside, flat_table[flat + offset], np.float32(-1.0))
-        vis = _visible(flat, depth, depth_map, tol) | ~inside
+        flat, depth, _ = _project(points, poses[s : s + chunk], proj, depth_map.shape)
+        e = flat_table[flat + offset]
+        vis = _visible(flat, depth, depth_map, tol)
         out[s : s + chunk] = np.where(vis, e, np.float32(0.0)).sum(axis=1)
     return out
 
@@ -83,7 +107,7 @@ def footprint(
     tol: float,
 ) -> Footprint:
     """The visible projected points of one placed pose (hx, y, hz, yaw) and their evidence."""
-    flat, inside, depth = _project(points, pose[None, :], proj, depth_map.shape)
+    flat, depth, inside = _project(points, pose[None, :], proj, depth_map.shape, True)
     keep = inside[0] & _visible(flat, depth, depth_map, tol)[0]
     px = flat[0][keep]
     values = table.ravel()[np.asarray(rows, np.int64)[keep] * table.shape[1] + px]

@@ -11,6 +11,7 @@ candidate exists the best-scoring pose is returned anyway.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -52,6 +53,7 @@ class _Step:
     ev: Evidence
     proj: Projection
     maps: dict[int, np.ndarray]  # LDraw colour -> evidence (levels, padded h * w) in -1..1
+    partial: frozenset[int]  # colours whose maps hold only the levels their parts' points read
     lines: np.ndarray | None  # (1, padded h * w) line evidence in -1..1 (if edge_weight)
     depth: np.ndarray  # (h + 2, w + 2) eye distance of the shape before, padded with 0
 
@@ -113,10 +115,25 @@ class DefaultAssembler:
             cfg.tau_edge,
             round(cfg.roi_margin * work_cam.width / 512),
         )
-        maps = {c: ev.score_maps(c) for c in sorted({p.color for p in step.parts})}
+        colors = sorted({p.color for p in step.parts})
+        # on an empty shape the ground search reads every level; otherwise only the levels
+        # of the step's templates are read (the ground fallback completes a map if needed)
+        partial = frozenset(colors if len(step.shape) else ())
+        maps = {
+            c: ev.score_maps(c, self._levels(step, c) if c in partial else None) for c in colors
+        }
         lines = None if ev.edges is None else pad(ev.edges[None], -1.0)
         depth = pad(ev.depth, 0.0).reshape(ev.depth.shape[0] + 2, -1)
-        return _Step(step, ev, Projection.of(work_cam), maps, lines, depth)
+        return _Step(step, ev, Projection.of(work_cam), maps, partial, lines, depth)
+
+    def _levels(self, step: StepInput, color: int) -> list[int]:
+        """The evidence levels the templates of the step's parts of this colour read."""
+        used: set[int] = set()
+        for pid in {p.part_id for p in step.parts if p.color == color}:
+            part = step.shape.catalog[pid]
+            for yaw in part.distinct_yaws:
+                used.update(np.unique(self._template(part, yaw, step.camera)[1]).tolist())
+        return sorted(used)
 
     def _greedy(self, ctx: _Step) -> tuple[list[np.ndarray], list[bool]]:
         """Place parts one at a time, the best-scoring part type first; a placed part's pixels
@@ -124,6 +141,7 @@ class DefaultAssembler:
         parts = ctx.step.parts
         maps = dict(ctx.maps)  # a colour's table is copied before a placed part changes it
         copied: set[int] = set()
+        hits: dict[int, list[np.ndarray]] = {c: [] for c in maps}
         depth = ctx.depth.copy()
         shape = ctx.step.shape.copy()
         rows: list[np.ndarray | None] = [None] * len(parts)
@@ -133,7 +151,7 @@ class DefaultAssembler:
             groups = sorted({(parts[i].part_id, parts[i].color) for i in remaining})
             best = None
             for pid, col in groups:
-                cands = self._candidates(ctx, shape, pid, maps[col], depth)
+                cands = self._candidates(ctx, shape, pid, maps[col], depth, col, hits[col])
                 row, ok, score = self._first_valid(shape, pid, cands)
                 if best is None or (ok, score) > (best[1], best[2]):
                     best = (row, ok, score, pid, col)
@@ -146,7 +164,7 @@ class DefaultAssembler:
             if later and col not in copied:
                 maps[col] = maps[col].copy()
                 copied.add(col)
-            _explain(maps[col] if later else None, fp, depth)
+            hits[col].append(_explain(maps[col] if later else None, fp, depth))
             shape.add(Placement(pid, _pose(row), col), check=False)
         return [r for r in rows if r is not None], valid
 
@@ -176,9 +194,8 @@ class DefaultAssembler:
                         depth,
                     )
                     _explain(None, fp, depth)
-                cands = self._candidates(
-                    ctx, shape, parts[i].part_id, ctx.maps[parts[i].color], depth
-                )
+                col = parts[i].color
+                cands = self._candidates(ctx, shape, parts[i].part_id, ctx.maps[col], depth, col)
                 for row in self._valid_rows(shape, parts[i].part_id, cands, cfg.refine_top):
                     if np.array_equal(row, rows[i]):
                         continue
@@ -269,9 +286,17 @@ class DefaultAssembler:
         return footprint(t.points, levels, row, table, depth, ctx.proj, self.config.depth_tol)
 
     def _candidates(
-        self, ctx: _Step, shape: Assembly, part_id: str, evidence: np.ndarray, depth: np.ndarray
+        self,
+        ctx: _Step,
+        shape: Assembly,
+        part_id: str,
+        evidence: np.ndarray,
+        depth: np.ndarray,
+        color: int,
+        hits: Sequence[np.ndarray] = (),
     ) -> tuple[np.ndarray, np.ndarray]:
-        """Candidate pose rows of one part on `shape`, best first, and their scores."""
+        """Candidate pose rows of one part on `shape`, best first, and their scores.
+        `evidence` is the map of the part's `color`, which placed parts' `hits` turned neutral."""
         cfg = self.config
         part = shape.catalog[part_id]
         yaws = part.distinct_yaws
@@ -280,9 +305,14 @@ class DefaultAssembler:
         else:
             poses, votes = np.zeros((0, 4), np.int32), np.zeros(0, np.int64)
         if not len(poses):
+            full = evidence
+            if color in ctx.partial:  # every level, as the hits left it
+                full = ctx.ev.score_maps(color)
+                for hit in hits:
+                    full[:, hit] = np.minimum(full[:, hit], 0.0)
             poses, votes = ground_candidates(
                 ctx.proj,
-                evidence.max(axis=0).reshape(ctx.depth.shape)[1:-1, 1:-1],
+                full.max(axis=0).reshape(ctx.depth.shape)[1:-1, 1:-1],
                 part,
                 yaws,
                 cfg.ground_radius,
@@ -339,12 +369,14 @@ def _pose(row: np.ndarray) -> Pose:
     return Pose.from_half(int(row[0]), int(row[1]), int(row[2]), int(row[3]))
 
 
-def _explain(own: np.ndarray | None, fp: Footprint, depth: np.ndarray) -> None:
+def _explain(own: np.ndarray | None, fp: Footprint, depth: np.ndarray) -> np.ndarray:
     """A placed part explains the pixels it covers that showed its colour: they turn neutral
-    in its colour's evidence (`own`, if given); its depth joins the working depth map."""
+    in its colour's evidence (`own`, if given); its depth joins the working depth map.
+    Returns those pixels."""
+    hit = fp.pixels[fp.values > 0]
     if own is not None:
-        hit = fp.pixels[fp.values > 0]
         own[:, hit] = np.minimum(own[:, hit], 0.0)
     d = depth.ravel()
     cur = d[fp.pixels]
     d[fp.pixels] = np.where((cur == 0) | (fp.depth < cur), fp.depth, cur)
+    return hit

@@ -8,6 +8,7 @@ already showed that colour (an old part of the same colour) is neutral.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -137,14 +138,15 @@ class Evidence:
             _roi(changed > 0.5, roi_margin),
         )
 
-    def score_maps(self, color_code: int) -> np.ndarray:
+    def score_maps(self, color_code: int, levels: Sequence[int] | None = None) -> np.ndarray:
         """Evidence (len(LEVELS), (h + 2) * (w + 2)) in -1..1 that a new part of this LDraw
         colour, shaded to each brightness level, shows at each pixel, padded by a border of
         -1 (`scoring.pad`).
 
         +1: the pixel matches and changed; 0: it matches but is unchanged over an old part (an
         old part of the same colour may look the same); -1: no match, or unchanged background.
-        Only the region of interest around the change is evaluated; outside it is -1.
+        Only the region of interest around the change is evaluated; outside it is -1. Given
+        `levels`, only those rows are evaluated (the others are -1).
         """
         c = np.array(rgb(color_code), np.float32) * 255.0
         h, w = self.changed.shape
@@ -166,7 +168,11 @@ class Evidence:
         cc = float(c @ c)
         inv = np.float32(-1.0 / (2.0 * self.tau_color * self.tau_color))
         m = np.empty_like(sq)
+        todo = set(range(len(LEVELS)) if levels is None else levels)
         for i, k in enumerate(LEVELS):
+            if i not in todo:
+                out[i, r0:r1, c0:c1] = -1.0
+                continue
             np.multiply(dot, np.float32(2.0 * k), out=m)
             np.subtract(sq, m, out=m)
             m += np.float32(k * k * cc)

@@ -34,3 +34,47 @@ def test_noise_sigma_whole_and_general_paths_agree():
     fast = noise_sigma(img, bef, back, mid, True)
     assert fast == noise_sigma(img, bef, back, mid, False)
     assert 25 < fast < 35
+
+
+def test_ground_fallback_on_partial_maps_sees_every_level(monkeypatch):
+    """With a shape before, a colour's map holds only the levels its templates read; the
+    ground search (when lifting finds nothing) must still see the full map, explained pixels
+    included."""
+    from dataclasses import replace
+
+    import legoeca.assemblers.default as default
+    from legoeca.assemblers import DefaultAssembler, StepInput, StepPart
+    from legoeca.manual import ManualConfig, generate_manual
+    from legoeca.render import Renderer
+    from legoeca.scene import step_images
+
+    none = (np.zeros((0, 4), np.int32), np.zeros(0, np.int64))
+    monkeypatch.setattr(default, "connection_candidates", lambda *args: none)
+    seen = []  # the evidence each ground search was given
+
+    def ground(proj, evidence, *args):
+        seen.append(evidence.copy())
+        return default_ground(proj, evidence, *args)
+
+    default_ground = default.ground_candidates
+    monkeypatch.setattr(default, "ground_candidates", ground)
+    m = generate_manual(3, ManualConfig(min_steps=4, max_steps=6))
+    with Renderer(512, 512) as r:
+        k = 2
+        image = list(step_images(m, r))[k]
+        listed = tuple(StepPart(p.part_id, p.color) for p in m.steps[k].parts)
+        step = StepInput(image, m.shape_before(k), listed, m.camera)
+        a = DefaultAssembler(renderer=r)
+        ctx = a._context(step)
+        pid, col = listed[0].part_id, listed[0].color
+        assert col in ctx.partial
+        full = replace(ctx, maps={c: ctx.ev.score_maps(c) for c in ctx.maps}, partial=frozenset())
+        hit = np.flatnonzero(full.maps[col].max(axis=0) > 0)[::3]
+        for maps in (ctx.maps, full.maps):
+            maps[col][:, hit] = np.minimum(maps[col][:, hit], 0.0)
+        shape = step.shape
+        got = a._candidates(ctx, shape, pid, ctx.maps[col], ctx.depth, col, [hit])
+        want = a._candidates(full, shape, pid, full.maps[col], full.depth, col)
+    assert len(want[0]) > 0 and len(seen) == 2
+    assert np.array_equal(seen[0], seen[1])
+    assert np.array_equal(got[0], want[0]) and np.array_equal(got[1], want[1])

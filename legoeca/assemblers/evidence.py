@@ -192,7 +192,7 @@ def noise_sigma(
     the positive half of the noise is clipped away, so the 75th percentile of |residual| there
     is the median of |noise| (0.674 sigma); elsewhere the 25th percentile of |residual| over
     mid-tone parts (`mid`, 0.319 sigma), which tolerates the pixels the new parts changed.
-    `whole`: both images hold whole numbers 0..255, so the percentile is read off a histogram
+    `whole`: both images hold whole numbers 0..255, so the percentile is found from counts
     (the same value as `np.percentile`, without sorting)."""
     if back.sum() >= 2000:
         return float(_percentile(image, before, back, 75, whole) / 0.6745)

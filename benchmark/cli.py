@@ -123,6 +123,12 @@ def list_cmd() -> None:
     help="How many figure-9-style step pictures to draw.",
 )
 @click.option(
+    "--checkpoint",
+    type=click.Path(dir_okay=False, path_type=Path),
+    default=None,
+    help="Trained model of a learned corrector (scanet: RUN/best.pt).",
+)
+@click.option(
     "--progress/--no-progress", default=True, show_default=True, help="Show a progress bar."
 )
 @user_errors
@@ -143,6 +149,7 @@ def run(
     points_per_part: int,
     image_size: int,
     pictures: int,
+    checkpoint: Path | None,
     progress: bool,
 ) -> None:
     """Run corrector MODEL (a name from `list`, or module:attr) on the test manuals."""
@@ -162,6 +169,7 @@ def run(
         points_per_part=points_per_part,
         seed=seed,
         workers=workers,
+        corrector_options={} if checkpoint is None else {"checkpoint": str(checkpoint)},
     )
     if data is not None:
         if min_steps is not None or max_steps is not None:
@@ -186,6 +194,62 @@ def run(
     out = out if out is not None else Path("bench-out") / model.replace(":", "_")
     results = run_benchmark(manuals, config, progress=progress)
     click.echo(write_run_outputs(out, results, manuals, config, source, pictures))
+
+
+@main.command()
+@click.argument("model", type=click.Choice(["scanet"]))
+@click.option(
+    "--data",
+    type=click.Path(file_okay=False, path_type=Path),
+    required=True,
+    help="Dataset folder written by `legoeca generate` (needs train and val splits).",
+)
+@click.option(
+    "--config",
+    "config_name",
+    default="small",
+    show_default=True,
+    help="small, paper, or a JSON config file.",
+)
+@click.option(
+    "--out", type=click.Path(file_okay=False, path_type=Path), required=True, help="Run folder."
+)
+@click.option(
+    "--epochs", type=click.IntRange(1), default=None, help="Epochs in all [default: config's]."
+)
+@click.option("--seed", type=click.IntRange(0), default=0, show_default=True, help="Seed.")
+@click.option("--resume", is_flag=True, help="Continue from OUT/last.pt.")
+@click.option(
+    "--progress/--no-progress", default=True, show_default=True, help="Show a progress bar."
+)
+@user_errors
+def train(
+    model: str,
+    data: Path,
+    config_name: str,
+    out: Path,
+    epochs: int | None,
+    seed: int,
+    resume: bool,
+    progress: bool,
+) -> None:
+    """Train learned corrector MODEL (scanet) on a generated dataset; checkpoints in OUT."""
+    from benchmark.scanet.config import load_config
+    from benchmark.scanet.train import TrainOptions
+    from benchmark.scanet.train import train as run_training
+
+    config = load_config(config_name)
+    history = run_training(
+        TrainOptions(data, config, out, epochs=epochs, seed=seed, resume=resume, progress=progress)
+    )
+    if history:
+        last = history[-1]
+        click.echo(
+            f"epoch {last['epoch']}: val loss {last['val_loss']:.4f}, status acc "
+            f"{last['val_status_acc']:.3f} (majority {last['val_majority_acc']:.3f}), "
+            f"policy acc {last['val_policy_acc']:.3f} (assembler {last['val_assembler_acc']:.3f})"
+        )
+    click.echo(f"wrote {out}/last.pt, best.pt, log.csv, curves.png")
 
 
 @main.command()

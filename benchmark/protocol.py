@@ -85,6 +85,7 @@ class BenchConfig:
     points_per_part: int = 10_000
     seed: int = 0
     workers: int = 1
+    corrector_options: dict[str, str] = field(default_factory=dict)  # CorrectorEnv.options
 
     def __post_init__(self) -> None:
         if self.corrector_view not in CORRECTOR_VIEWS:
@@ -203,7 +204,12 @@ def make_tools(
         assembler = build_assembler(config.assembler, renderer)
     elif callable(assembler) and not hasattr(assembler, "assemble"):
         assembler = assembler(renderer)
-    env = CorrectorEnv(renderer=renderer, catalog=catalog, image_size=config.image_size)
+    env = CorrectorEnv(
+        renderer=renderer,
+        catalog=catalog,
+        image_size=config.image_size,
+        options=dict(config.corrector_options),
+    )
     corrector = build_corrector(config.corrector, env)
     # closed in reverse order, so the renderer outlives what uses it
     owned = [o for o in (renderer, assembler, corrector) if o is not None]

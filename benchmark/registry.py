@@ -2,7 +2,7 @@
 
 A corrector spec is resolved, in this order, as
 
-1. a built-in name (``identity``, ``random``, ``oracle``, ``render-compare``);
+1. a built-in name (``identity``, ``random``, ``oracle``, ``render-compare``, ``scanet``);
 2. ``module:attr`` (``attr`` may be dotted): an importable object;
 3. the name of an entry point in the group ``legoeca.correctors`` of an installed package.
 
@@ -50,6 +50,10 @@ BUILTINS: dict[str, Builtin] = {
     "render-compare": Builtin(
         "benchmark.correctors.render_compare:RenderCompareCorrector",
         "training-free: renders each part and its alternatives, keeps the best image fit",
+    ),
+    "scanet": Builtin(
+        "benchmark.scanet.corrector:ScanetCorrector",
+        "the paper's learned corrector; needs --checkpoint RUN/best.pt (legoeca-bench train)",
     ),
 }
 

@@ -11,7 +11,7 @@ using ground truth in its report.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
@@ -81,11 +81,13 @@ class StepTruth:
 @dataclass(frozen=True)
 class CorrectorEnv:
     """Tools the harness lends a corrector when it builds one: a renderer (same size as the
-    manual images; may be ``None`` in tests) and the part catalog. No data, no ground truth."""
+    manual images; may be ``None`` in tests) and the part catalog. No data, no ground truth.
+    ``options`` are the run's corrector options (e.g. ``checkpoint`` from ``--checkpoint``)."""
 
     renderer: Any
     catalog: Catalog
     image_size: int
+    options: dict[str, str] = field(default_factory=dict)
 
 
 @runtime_checkable

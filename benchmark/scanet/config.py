@@ -1,0 +1,116 @@
+"""SCANet's configuration: network sizes and training settings, read from a JSON file.
+
+`configs/small.json` (CPU-sized) and `configs/paper.json` (the published sizes) ship with the
+package; any other JSON file with the same keys works (docs/SCANET.md lists them).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+from benchmark.errors import BenchError
+
+CONFIG_DIR = Path(__file__).parent / "configs"
+GRID = 130  # occupancy cells per axis, and position bins per axis (docs/SCANET.md)
+PART_GRID = 64  # side of a part's own voxel grid (half-cells, centred)
+
+
+@dataclass(frozen=True)
+class ScanetConfig:
+    """Every size of the network and every training setting (docs/SCANET.md)."""
+
+    image_size: int = 128  # model input side (manual image and assembly render)
+    crop_size: int = 64  # side the part images are resized to
+    voxel_pool: int = 5  # occupancy 130³ max-pooled by this factor (must divide 130)
+    project_stride: int = 8  # shape features are projected at image_size / this, then upsampled
+    shape_channels: int = 8
+    shape_layers: int = 2
+    part_pool: int = 4  # part voxel grids 64³ max-pooled by this factor (must divide 64)
+    part_code_dim: int = 32  # part-type codes joined at the hourglass bottleneck
+    part_encoder: tuple[int, ...] = (8, 16)  # 3-D conv widths of both part-voxel encoders
+    stem: int = 24
+    hourglass: tuple[int, ...] = (32, 48, 64)
+    stacks: int = 1
+    feature_dim: int = 32  # C1: hourglass output channels
+    d_model: int = 64  # C2: tokens and queries; C3 = d_model / 2
+    heads: int = 4
+    encoder_layers: int = 2
+    decoder_layers: int = 2
+    ffn: int = 128
+    dropout: float = 0.1
+    resnet_widths: tuple[int, ...] = (16, 32, 64)
+    resnet_blocks: tuple[int, ...] = (1, 1, 1)
+    # training
+    lr: float = 1e-3
+    weight_decay: float = 1e-4
+    batch_size: int = 8
+    accumulate: int = 1
+    epochs: int = 10
+    alpha: float = 1.0  # position loss weight
+    beta: float = 1.0  # rotation loss weight
+    gamma: float = 0.5  # status loss weight
+    threads: int = 2  # torch CPU threads (fixed, for determinism)
+
+    def __post_init__(self) -> None:
+        for name in ("part_encoder", "hourglass", "resnet_widths", "resnet_blocks"):
+            object.__setattr__(self, name, tuple(int(v) for v in getattr(self, name)))
+        problems = []
+        if GRID % self.voxel_pool:
+            problems.append(f"voxel_pool {self.voxel_pool} does not divide {GRID}")
+        if PART_GRID % self.part_pool:
+            problems.append(f"part_pool {self.part_pool} does not divide {PART_GRID}")
+        side = 4 * 2 ** (len(self.hourglass) - 1)
+        for need in (side, 16, self.project_stride):
+            if self.image_size % need:
+                problems.append(f"image_size {self.image_size} is not a multiple of {need}")
+        if self.d_model % 2 or self.d_model % self.heads:
+            problems.append(f"d_model {self.d_model} must be even and divisible by heads")
+        if len(self.resnet_widths) != len(self.resnet_blocks):
+            problems.append("resnet_widths and resnet_blocks differ in length")
+        if len(self.hourglass) < 2 or self.stacks < 1 or self.decoder_layers < 1:
+            problems.append("need >= 2 hourglass dims, >= 1 stack, >= 1 decoder layer")
+        if problems:
+            raise BenchError("SCANet config: " + "; ".join(problems))
+
+    @property
+    def voxel_side(self) -> int:
+        return GRID // self.voxel_pool
+
+    @property
+    def part_side(self) -> int:
+        return PART_GRID // self.part_pool
+
+    def to_dict(self) -> dict:
+        return {
+            k: list(v) if isinstance(v, tuple) else v for k, v in dataclasses.asdict(self).items()
+        }
+
+    @classmethod
+    def from_dict(cls, d: dict, source: str = "config") -> ScanetConfig:
+        known = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(d) - known)
+        if unknown:
+            raise BenchError(f"{source}: unknown SCANet config keys {unknown}")
+        try:
+            return cls(**d)
+        except (TypeError, ValueError) as exc:
+            raise BenchError(f"{source}: {exc}") from None
+
+
+def load_config(name_or_path: str) -> ScanetConfig:
+    """`small`, `paper`, or a JSON file path; a bad one is a one-line BenchError."""
+    path = CONFIG_DIR / f"{name_or_path}.json"
+    if not path.is_file():
+        path = Path(name_or_path)
+    if not path.is_file():
+        raise BenchError(f"SCANet config {name_or_path!r}: not small, paper or a JSON file")
+    try:
+        data = json.loads(path.read_text())
+    except (OSError, ValueError) as exc:
+        raise BenchError(f"SCANet config {path}: {exc}") from None
+    if not isinstance(data, dict):
+        raise BenchError(f"SCANet config {path}: expected a JSON object")
+    return ScanetConfig.from_dict(data, str(path))

@@ -1,0 +1,88 @@
+"""`legoeca-bench run scanet --checkpoint RUN/best.pt`: SCANet as a benchmark corrector.
+
+All parts of a step go through the network in one forward pass (one example, every part a
+query), on CUDA when present. The inputs are built exactly as for training (data.prepare):
+the manual image, the render of the assembler's step (`assembly_image`), the occupancy before
+and after it (`voxels`), and each part rendered alone at its assembler pose and cropped as the
+dataset's part images were (the harness's renderer, at the checkpoint's dataset crop size).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from benchmark.correctors.base import CorrectorEnv, Decision, StepView
+from benchmark.errors import BenchError
+from legoeca.assembly import Placement
+
+from .data import PartTable, _chw, collate, pixel_index, prepare
+from .policy import PartHeads, correct_parts
+from .train import load_model, pick_device
+
+
+class ScanetCorrector:
+    """The trained SCANet of `env.options["checkpoint"]`, with the paper's policy (optional
+    `env.options["threshold"]` on P(not correct))."""
+
+    name = "scanet"
+    needs: frozenset[str] = frozenset({"assembly_image", "voxels"})
+
+    def __init__(self, env: CorrectorEnv) -> None:
+        options = dict(getattr(env, "options", None) or {})
+        path = options.get("checkpoint")
+        if not path:
+            raise BenchError("scanet needs a trained model: --checkpoint RUN/best.pt")
+        if env.renderer is None:
+            raise BenchError("scanet needs a renderer (it renders each part's image)")
+        threshold = options.get("threshold")
+        self.threshold = None if threshold in (None, "") else float(threshold)
+        self.env = env
+        self.device = pick_device()
+        self.model, state = load_model(path, self.device)
+        self.config = self.model.config
+        self.crop = int(state["dataset"]["part_crop"])
+        self.table = PartTable(env.catalog, self.config.part_pool)
+        self._pixels: dict = {}
+
+    def _pixel_index(self, view: StepView) -> torch.Tensor:
+        key = view.camera
+        if key not in self._pixels:
+            self._pixels[key] = torch.from_numpy(pixel_index(view.camera, self.config))
+        return self._pixels[key]
+
+    def correct(self, view: StepView) -> list[Decision]:
+        from legoeca.scene import scene_items
+
+        if view.assembly_image is None or view.voxels is None:
+            raise BenchError("scanet needs the assembly image and the voxels of the step")
+        catalog = self.env.catalog
+        placed = [Placement(p.part_id, p.pose, p.color) for p in view.parts]
+        crops = np.stack(
+            [
+                self.env.renderer.render_part(item, view.camera, crop=self.crop).color
+                for item in scene_items(placed, catalog)
+            ]
+        )
+        item = prepare(
+            self.config,
+            self.table,
+            manual_image=_chw(view.manual_image),
+            render=_chw(view.assembly_image),
+            crops=torch.from_numpy(crops).permute(0, 3, 1, 2),
+            occupancy_before=view.voxels[0],
+            occupancy_after=view.voxels[1],
+            pixels=self._pixel_index(view),
+            part_ids=[p.part_id for p in view.parts],
+            predicted=[p.pose for p in view.parts],
+        )
+        batch = {k: v.to(self.device) for k, v in collate([item]).items()}
+        with torch.no_grad():
+            last = self.model(batch)[-1]
+        probs = {k: v[0].float().softmax(-1).cpu().numpy() for k, v in last.items()}
+        heads = [
+            PartHeads(*(probs[k][i] for k in ("status", "rotation", "x", "y", "z")))
+            for i in range(len(view.parts))
+        ]
+        parts = [catalog[p.part_id] for p in view.parts]
+        return correct_parts(parts, [p.pose for p in view.parts], heads, self.threshold)

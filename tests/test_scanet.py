@@ -1,0 +1,325 @@
+"""SCANet: model shapes, overfitting, padding masking, checkpoints, policy, training CLI and
+`legoeca-bench run scanet` end to end, on a tiny dataset generated once for the module."""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import json
+
+import numpy as np
+import pytest
+import torch
+from click.testing import CliRunner
+
+from benchmark.cli import main as bench
+from benchmark.errors import BenchError
+from benchmark.scanet.config import GRID, ScanetConfig, load_config
+from benchmark.scanet.data import PartTable, ScanetDataset, check_split, collate, prepare
+from benchmark.scanet.lattice import bins_pose, pose_bins
+from benchmark.scanet.loss import scanet_loss
+from benchmark.scanet.model import Scanet
+from benchmark.scanet.policy import PartHeads, correct_part
+from benchmark.scanet.train import (
+    TrainOptions,
+    load_checkpoint,
+    load_model,
+    make_checkpoint,
+    save_checkpoint,
+    train,
+)
+from legoeca.assembly import Pose
+from legoeca.camera import Camera
+from legoeca.parts import default_catalog
+
+TINY = {
+    "image_size": 32,
+    "crop_size": 16,
+    "voxel_pool": 10,
+    "project_stride": 4,
+    "shape_channels": 4,
+    "shape_layers": 1,
+    "part_pool": 8,
+    "part_code_dim": 8,
+    "part_encoder": [4],
+    "stem": 8,
+    "hourglass": [8, 12],
+    "stacks": 1,
+    "feature_dim": 8,
+    "d_model": 16,
+    "heads": 2,
+    "encoder_layers": 1,
+    "decoder_layers": 2,
+    "ffn": 32,
+    "dropout": 0.0,
+    "resnet_widths": [8],
+    "resnet_blocks": [1],
+    "lr": 0.003,
+    "batch_size": 4,
+    "epochs": 1,
+    "threads": 1,
+}
+
+
+@pytest.fixture(scope="module", autouse=True)
+def one_thread():
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(threads)
+
+
+@pytest.fixture(scope="module")
+def tiny_data(tmp_path_factory):
+    """2 manuals of 2 steps at 64 px, one in train and one in val (master seed 0)."""
+    from legoeca.generate import GenerateConfig, run_generate
+    from legoeca.manual import ManualConfig
+
+    out = tmp_path_factory.mktemp("scanet") / "data"
+    config = GenerateConfig(
+        manuals=2,
+        seed=0,
+        shard_size=2,
+        splits=(0.5, 0.5, 0.0),
+        part_crop=32,
+        manual=ManualConfig(image_size=64, min_steps=2, max_steps=2, mean_steps=2),
+    )
+    run_generate(config, out, progress=False, log=lambda _: None)
+    return out
+
+
+@pytest.fixture(scope="module")
+def tiny_config(tmp_path_factory):
+    path = tmp_path_factory.mktemp("cfg") / "tiny.json"
+    path.write_text(json.dumps(TINY))
+    return path
+
+
+@pytest.fixture(scope="module")
+def table():
+    return PartTable(default_catalog(), TINY["part_pool"])
+
+
+@pytest.fixture(scope="module")
+def trained(tiny_data, tiny_config, tmp_path_factory):
+    """One epoch of the tiny config through the CLI."""
+    out = tmp_path_factory.mktemp("run") / "run"
+    args = ["train", "scanet", "--data", str(tiny_data), "--config", str(tiny_config)]
+    res = CliRunner().invoke(bench, [*args, "--out", str(out), "--no-progress"])
+    assert res.exit_code == 0, res.output
+    return out
+
+
+def synthetic(config: ScanetConfig, table: PartTable, n_parts: int, seed: int) -> dict:
+    """A random but well-formed example with `n_parts` parts (labels included)."""
+    rng = np.random.default_rng(seed)
+    cam = Camera.fit_points(np.array([[-200.0, 0, -200], [200, 200, 200]]), width=64, height=64)
+    from benchmark.scanet.data import pixel_index
+
+    ids = [table.ids[int(i)] for i in rng.integers(len(table.ids), size=n_parts)]
+    poses = [
+        Pose(int(rng.integers(-5, 5)), int(rng.integers(0, 9)), 0.5, int(rng.integers(4)))
+        for _ in ids
+    ]
+    img = lambda *s: torch.from_numpy(rng.integers(0, 255, s, dtype=np.uint8))  # noqa: E731
+    return prepare(
+        config,
+        table,
+        manual_image=img(3, 64, 64),
+        render=img(3, 64, 64),
+        crops=img(n_parts, 3, 24, 24),
+        occupancy_before=rng.random((GRID,) * 3) > 0.97,
+        occupancy_after=rng.random((GRID,) * 3) > 0.97,
+        pixels=torch.from_numpy(pixel_index(cam, config)),
+        part_ids=ids,
+        predicted=poses,
+        correct=poses[::-1],
+        statuses=[int(s) for s in rng.integers(4, size=n_parts)],
+    )
+
+
+def _check_shapes(outputs, config, b, p):
+    assert len(outputs) == config.decoder_layers
+    for out in outputs:
+        assert out["status"].shape == (b, p, 4)
+        assert out["rotation"].shape == (b, p, 4)
+        for axis in "xyz":
+            assert out[axis].shape == (b, p, GRID)
+        assert all(torch.isfinite(v).all() for v in out.values())
+
+
+@pytest.mark.parametrize("name", ["small", "paper"])
+def test_shapes_through_the_whole_model(name):
+    config = load_config(name)
+    if name == "paper":  # full layer structure; lower input resolution and coarser voxels
+        config = dataclasses.replace(config, image_size=64, crop_size=32, voxel_pool=10)
+    table = PartTable(default_catalog(), config.part_pool)
+    model = Scanet(config, table).eval()
+    b = 1 if name == "paper" else 2
+    batch = collate([synthetic(config, table, 3 - i, i) for i in range(b)])
+    with torch.no_grad():
+        outputs = model(batch)
+    _check_shapes(outputs, config, b, 3)
+    if name == "paper":
+        assert config.d_model == 256 and config.hourglass == (256, 384, 384, 512)
+        assert len(model.encoder) == 6 and len(model.decoder) == 6
+
+
+def test_one_batch_overfits(tiny_data, table):
+    torch.manual_seed(0)
+    config = ScanetConfig.from_dict(TINY)
+    ds = ScanetDataset(tiny_data, "train", config, table)
+    batch = collate([ds[i] for i in range(min(4, len(ds)))])
+    model = Scanet(config, table).train()
+    opt = torch.optim.AdamW(model.parameters(), lr=3e-3)
+    losses = []
+    for _ in range(40):
+        loss = scanet_loss(model(batch), batch, config)["loss"]
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+        losses.append(float(loss))
+    assert losses[-1] < losses[0] / 4, losses
+
+
+def test_padding_is_masked(table):
+    torch.manual_seed(1)
+    config = ScanetConfig.from_dict(TINY)
+    model = Scanet(config, table).eval()
+    a, b = synthetic(config, table, 2, 10), synthetic(config, table, 5, 11)
+    with torch.no_grad():
+        alone = model(collate([a]))
+        padded = model(collate([a, b]))
+    assert collate([a, b])["part_mask"][0].tolist() == [True, True, False, False, False]
+    for one, two in zip(alone, padded, strict=True):
+        for key in one:
+            torch.testing.assert_close(one[key][0], two[key][0, :2], atol=1e-5, rtol=1e-5)
+
+
+def test_checkpoint_round_trip_gives_identical_outputs(tmp_path, table):
+    torch.manual_seed(2)
+    config = ScanetConfig.from_dict(TINY)
+    model = Scanet(config, table).eval()
+    opt = torch.optim.AdamW(model.parameters())
+    meta = {"part_crop": 32, "manifest_sha256": "x"}
+    save_checkpoint(tmp_path / "m.pt", make_checkpoint(model, opt, config, 0, 0, [], 1.0, meta))
+    loaded, state = load_model(tmp_path / "m.pt", torch.device("cpu"))
+    assert state["config"] == config.to_dict()
+    batch = collate([synthetic(config, table, 3, 5)])
+    with torch.no_grad():
+        for x, y in zip(model(batch), loaded(batch), strict=True):
+            for key in x:
+                assert torch.equal(x[key], y[key])
+
+
+def test_bad_checkpoints_are_one_line_errors(tmp_path):
+    with pytest.raises(BenchError, match="no such checkpoint"):
+        load_checkpoint(tmp_path / "missing.pt")
+    (tmp_path / "junk.pt").write_bytes(b"not a checkpoint")
+    with pytest.raises(BenchError, match="not a readable SCANet checkpoint"):
+        load_checkpoint(tmp_path / "junk.pt")
+    torch.save({"weights": torch.zeros(2)}, tmp_path / "other.pt")
+    with pytest.raises(BenchError, match="not a SCANet checkpoint"):
+        load_checkpoint(tmp_path / "other.pt")
+
+
+def _heads(status, rotation=0, x=65, y=16, z=65):
+    """Hand-made head scores: one-hot at the given classes (status may be a distribution)."""
+    onehot = lambda n, i: np.eye(n)[i]  # noqa: E731
+    st = np.asarray(status, float) if np.ndim(status) else onehot(4, status)
+    return PartHeads(st, onehot(4, rotation), onehot(GRID, x), onehot(GRID, y), onehot(GRID, z))
+
+
+def test_policy_on_hand_made_outputs():
+    cat = default_catalog()
+    two_fold, free, asym = cat["3004"], cat["3005"], cat["2357"]  # yaw classes 0101, 0000, 0123
+    cur = Pose(1.5, 3, -2.0, 1)
+    # correct: the assembler's pose stays, whatever the other heads say
+    assert correct_part(asym, cur, _heads(0, 3, 70, 20, 60)) == ("correct", cur)
+    # position: bins (x 2x+65, y 2y+16, z 2z+65) replace the position, yaw kept
+    assert correct_part(asym, cur, _heads(1, 3, 60, 22, 70)) == ("position", Pose(-2.5, 3, 2.5, 1))
+    # rotation: only the yaw changes
+    assert correct_part(asym, cur, _heads(2, 2)) == ("rotation", Pose(1.5, 3, -2.0, 2))
+    # a two-fold part: yaw 3 is yaw 1 (the current one): kept; yaw 2 folds to 0
+    assert correct_part(two_fold, cur, _heads(2, 3))[1].yaw == 1
+    assert correct_part(two_fold, cur, _heads(2, 2))[1].yaw == 0
+    assert correct_part(free, cur, _heads(3, 2, 65, 16, 65)) == ("both", Pose(0, 0, 0, 1))
+    # both, odd y bins are not plates: the best even bin wins
+    y = np.zeros(GRID)
+    y[25], y[24] = 0.9, 0.5
+    h = dataclasses.replace(_heads(3, 2, 66, 0, 64), y=y)
+    assert correct_part(asym, cur, h) == ("both", Pose(0.5, 4, -0.5, 2))
+    # the optional threshold on P(not correct)
+    p = [0.6, 0.3, 0.05, 0.05]
+    assert correct_part(asym, cur, _heads(p, 0, 60))[0] == "correct"
+    assert correct_part(asym, cur, _heads(p, 0, 60), threshold=0.5)[0] == "correct"
+    assert correct_part(asym, cur, _heads(p, 0, 60), threshold=0.3) == (
+        "position",
+        Pose(-2.5, 0, 0.0, 1),
+    )
+
+
+def test_lattice_bins_round_trip():
+    for pose in (Pose(-32.5, -8, 32.0, 3), Pose(0, 0, 0, 0), Pose(3.5, 12, -1.5, 2)):
+        assert bins_pose(*pose_bins(pose), pose.yaw) == pose
+
+
+def _log_rows(run):
+    with open(run / "log.csv") as f:
+        return list(csv.DictReader(f))
+
+
+def test_train_writes_checkpoints_logs_and_resumes_deterministically(
+    trained, tiny_data, tiny_config, tmp_path
+):
+    assert {p.name for p in trained.iterdir()} >= {"last.pt", "best.pt", "log.csv", "curves.png"}
+    rows = _log_rows(trained)
+    assert len(rows) == 1 and float(rows[0]["val_majority_acc"]) > 0
+    state = load_checkpoint(trained / "last.pt")
+    assert state["dataset"]["part_crop"] == 32 and state["versions"]["torch"] == torch.__version__
+    # resume to 2 epochs == 2 epochs from scratch, bit for bit (CPU)
+    config = load_config(str(tiny_config))
+    resumed = tmp_path / "resumed"
+    resumed.mkdir()
+    (resumed / "last.pt").write_bytes((trained / "last.pt").read_bytes())
+    train(TrainOptions(tiny_data, config, resumed, epochs=2, resume=True, progress=False))
+    fresh = tmp_path / "fresh"
+    train(TrainOptions(tiny_data, config, fresh, epochs=2, progress=False))
+    a, b = load_checkpoint(resumed / "last.pt"), load_checkpoint(fresh / "last.pt")
+    assert a["epoch"] == b["epoch"] == 1
+    for key in a["model"]:
+        assert torch.equal(a["model"][key], b["model"][key]), key
+    assert len(_log_rows(resumed)) == 2
+
+
+def test_train_errors_are_one_line(trained, tiny_data, tiny_config, tmp_path):
+    runner = CliRunner()
+    base = ["train", "scanet", "--data", str(tiny_data), "--no-progress"]
+    res = runner.invoke(
+        bench, [*base, "--config", str(tiny_config), "--out", str(tmp_path), "--resume"]
+    )
+    assert res.exit_code == 2 and "no such checkpoint" in res.output
+    other = tmp_path / "other.json"
+    other.write_text(json.dumps({**TINY, "d_model": 32}))
+    res = runner.invoke(bench, [*base, "--config", str(other), "--out", str(trained), "--resume"])
+    assert res.exit_code == 2 and "another config (d_model differ)" in res.output
+    res = runner.invoke(bench, [*base, "--config", "nope", "--out", str(tmp_path)])
+    assert res.exit_code == 2 and "not small, paper or a JSON file" in res.output
+    with pytest.raises(BenchError, match="no test split"):
+        check_split(tiny_data, "test")
+
+
+def test_bench_run_scanet_end_to_end(trained, tmp_path):
+    runner = CliRunner()
+    assert "scanet" in runner.invoke(bench, ["list"]).output
+    args = ["run", "scanet", "--manuals", "1", "--min-steps", "2", "--max-steps", "2"]
+    args += ["--image-size", "64", "--points-per-part", "20", "--pictures", "0", "--no-progress"]
+    res = runner.invoke(bench, [*args, "--out", str(tmp_path / "none")])
+    assert res.exit_code == 2 and "--checkpoint" in res.output
+    out = tmp_path / "bench"
+    res = runner.invoke(bench, [*args, "--checkpoint", str(trained / "best.pt"), "--out", str(out)])
+    assert res.exit_code == 0, res.output
+    results = json.loads((out / "results.json").read_text())
+    assert results["config"]["corrector"] == "scanet"
+    assert results["config"]["corrector_options"]["checkpoint"].endswith("best.pt")
+    assert (out / "per_part.csv").read_text().count("\n") > 1

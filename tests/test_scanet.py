@@ -171,15 +171,15 @@ def test_one_batch_overfits(tiny_data, table):
     ds = ScanetDataset(tiny_data, "train", config, table)
     batch = collate([ds[i] for i in range(min(4, len(ds)))])
     model = Scanet(config, table).train()
-    opt = torch.optim.AdamW(model.parameters(), lr=3e-3)
+    opt = torch.optim.AdamW(model.parameters(), lr=1e-2)
     losses = []
-    for _ in range(40):
+    for _ in range(30):
         loss = scanet_loss(model(batch), batch, config)["loss"]
         opt.zero_grad()
         loss.backward()
         opt.step()
-        losses.append(float(loss))
-    assert losses[-1] < losses[0] / 4, losses
+        losses.append(float(loss.detach()))
+    assert losses[-1] < losses[0] / 10, losses
 
 
 def test_padding_is_masked(table):

@@ -355,7 +355,7 @@ def _train_epoch(model, optimiser, dataset, config, device, seed, epoch, epochs,
         if (i + 1) % config.accumulate == 0 or i + 1 == len(batches):
             optimiser.step()
             optimiser.zero_grad(set_to_none=True)
-        total += float(loss) * len(idx)
+        total += float(loss.detach()) * len(idx)
         seen += len(idx)
         bar.set_postfix(loss=f"{total / seen:.3f}")
     bar.close()

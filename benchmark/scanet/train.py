@@ -167,7 +167,7 @@ def evaluate(model: Scanet, dataset, config: ScanetConfig, device: torch.device)
     """Val losses and accuracies of the last decoder layer (module docstring)."""
     model.eval()
     catalog = default_catalog()
-    ids = model_ids(dataset)
+    ids = dataset.table.ids
     losses, n_batches = 0.0, 0
     counts = dict.fromkeys(STATUSES, 0)
     hit = {"status": 0, "pos": 0, "pos_n": 0, "rot": 0, "rot_n": 0, "policy": 0, "asm": 0}
@@ -216,10 +216,6 @@ def evaluate(model: Scanet, dataset, config: ScanetConfig, device: torch.device)
             "val_assembler_acc": hit["asm"] / n,
         }.items()
     }
-
-
-def model_ids(dataset) -> list[str]:
-    return dataset.table.ids
 
 
 # ---------------------------------------------------------------------- training

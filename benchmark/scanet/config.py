@@ -15,7 +15,7 @@ from benchmark.errors import BenchError
 
 CONFIG_DIR = Path(__file__).parent / "configs"
 GRID = 130  # occupancy cells per axis, and position bins per axis (docs/SCANET.md)
-PART_GRID = 64  # side of a part's own voxel grid (half-cells, centred)
+PART_GRID = 64  # a part's own 65³ voxel grid (legoeca.assembly.part_grid), cut to 64³
 
 
 @dataclass(frozen=True)

@@ -18,7 +18,7 @@ import torch.nn.functional as F
 from torch.utils.data import Dataset
 
 from benchmark.errors import BenchError
-from legoeca.assembly import GRID_ORIGIN, VOXEL_LDU, Pose
+from legoeca.assembly import GRID_ORIGIN, VOXEL_LDU, Pose, part_grid
 from legoeca.camera import Camera
 from legoeca.parts import Catalog
 
@@ -50,20 +50,17 @@ class PartTable:
         grids = np.zeros((len(self.ids) * 4, side, side, side), bool)
         for i, pid in enumerate(self.ids):
             for yaw in range(4):
-                grids[4 * i + yaw] = part_grid(catalog[pid].voxels_at(yaw), pool)
+                grids[4 * i + yaw] = pooled_part_grid(catalog[pid], yaw, pool)
         self.grids = grids
 
     def type_of(self, part_id: str) -> int:
         return self.index[self.catalog[part_id].id]
 
 
-def part_grid(voxels: np.ndarray, pool: int) -> np.ndarray:
-    """A part's local voxels in the centred 64³ grid, max-pooled by `pool`."""
-    grid = np.zeros((PART_GRID,) * 3, bool)
-    v = voxels.astype(np.int64) + np.array([PART_GRID // 2, 0, PART_GRID // 2])
-    keep = np.all((v >= 0) & (v < PART_GRID), axis=1)
-    grid[tuple(v[keep].T)] = True
-    return pool_grid(grid, pool)
+def pooled_part_grid(part, yaw: int, pool: int) -> np.ndarray:
+    """A part's own voxel grid (`legoeca.assembly.part_grid`, 65³) cut to 64³ and max-pooled
+    by `pool` (the cut drops only the far x/z/y face, which no non-base part reaches)."""
+    return pool_grid(part_grid(part, yaw)[:PART_GRID, :PART_GRID, :PART_GRID], pool)
 
 
 def pool_grid(grid: np.ndarray, f: int) -> np.ndarray:

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 from benchmark.errors import BenchError
 from legoeca.noise import NoiseConfig
@@ -27,6 +27,8 @@ class BenchConfig:
     seed: int = 0
     workers: int = 1
     isolation: str = "sandbox"
+    #: plug-in options the corrector is built with (``PluginEnv.options``), e.g. ``checkpoint``
+    corrector_options: dict[str, str] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         if self.corrector_view not in CORRECTOR_VIEWS:

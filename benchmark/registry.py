@@ -36,6 +36,10 @@ CORRECTORS = Kind(
             "benchmark.correctors.render_compare:RenderCompareCorrector",
             "training-free: renders each part and its alternatives, keeps the best image fit",
         ),
+        "scanet": Builtin(
+            "benchmark.scanet.corrector:ScanetCorrector",
+            "the paper's learned corrector; needs --checkpoint RUN/best.pt (legoeca-bench train)",
+        ),
     },
     BenchError,
 )

@@ -40,7 +40,10 @@ def open_corrector(
         from benchmark.sandbox import SandboxedCorrector
 
         with SandboxedCorrector(
-            config.corrector, config.image_size, hidden_paths=hidden_paths
+            config.corrector,
+            config.image_size,
+            hidden_paths=hidden_paths,
+            options=config.corrector_options,
         ) as corrector:
             yield corrector
         return
@@ -53,7 +56,8 @@ def open_corrector(
         renderer = renderer_factory(size)
     try:
         corrector = build_corrector(
-            config.corrector, CorrectorEnv(renderer, default_catalog(), size)
+            config.corrector,
+            CorrectorEnv(renderer, default_catalog(), size, dict(config.corrector_options)),
         )
         try:
             yield corrector

@@ -20,7 +20,7 @@ from __future__ import annotations
 import importlib
 import importlib.metadata
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 from .errors import UserError
@@ -35,6 +35,8 @@ class PluginEnv:
     renderer: Any
     catalog: Catalog
     image_size: int
+    #: the run's plug-in options (e.g. ``checkpoint`` from ``legoeca-bench run --checkpoint``)
+    options: Mapping[str, str] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)

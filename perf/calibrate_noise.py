@@ -1,0 +1,84 @@
+"""Calibrate the benchmark's default noise: noise sigma against the assembler-alone row.
+
+The benchmark's default noise should put the assembler-alone row (setwise, on on-the-fly test
+manuals) where the paper's MEPNet row is: component accuracy 38.58 %, step accuracy 28.66 %,
+MTC 66.46 % (docs/BENCHMARK.md, "Calibration"). This script prints that curve: for each sigma
+it runs the `identity` corrector (whose row is the assembler's) on the same manuals and reports
+the three metrics. Tune on one run seed, then check the chosen sigma on another:
+
+    python perf/calibrate_noise.py --sigmas 0,40,80,120 --manuals 12 --seed 101
+    python perf/calibrate_noise.py --sigmas 60 --manuals 30 --seed 0
+
+The Chamfer distance is not part of the row being calibrated, so it is computed from few points
+(``--points``) to save time; every other setting is the benchmark's default.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+
+from benchmark.metrics import component_accuracy, mtc, step_accuracy
+from benchmark.config import BenchConfig
+from benchmark.runner import results_table, run_benchmark
+from benchmark.sources import generated_manuals
+
+PAPER_ROW = {"component": 0.3858, "step": 0.2866, "mtc": 0.6646}
+
+
+def assembler_row(manuals: list, sigma: float, seed: int, workers: int, points: int) -> dict:
+    """The assembler-alone metrics of one noise level on these manuals."""
+    config = BenchConfig(
+        corrector="identity",
+        noise=f"gaussian:sigma={sigma:g}",
+        seed=seed,
+        workers=workers,
+        points_per_part=points,
+        isolation="in-process",  # identity is built in and trusted; saves a sandbox start
+    )
+    t0 = time.perf_counter()
+    df = results_table(run_benchmark(manuals, config, progress=False))
+    return {
+        "sigma": sigma,
+        "component": component_accuracy(df["alone_correct"]),
+        "step": step_accuracy(df, "alone_correct"),
+        "mtc": mtc(df, "alone_correct"),
+        "parts": len(df),
+        "seconds": time.perf_counter() - t0,
+    }
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--sigmas", default="0,40,80,120,160", help="comma-separated sigmas")
+    parser.add_argument("--manuals", type=int, default=12, help="test manuals per sigma")
+    parser.add_argument("--seed", type=int, default=101, help="benchmark run seed")
+    parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--points", type=int, default=16, help="CD points per part (unused)")
+    parser.add_argument("--json", default=None, help="also write the curve to this file")
+    args = parser.parse_args()
+    manuals = generated_manuals(args.manuals, args.seed)
+    steps = sum(len(m.steps) for m in manuals)
+    print(f"{len(manuals)} manuals ({steps} steps), run seed {args.seed}")
+    print(f"{'sigma':>6} {'component':>10} {'step':>8} {'MTC':>8} {'parts':>6} {'s':>6}")
+    print(
+        f"{'paper':>6} {100 * PAPER_ROW['component']:9.2f}% {100 * PAPER_ROW['step']:7.2f}% "
+        f"{100 * PAPER_ROW['mtc']:7.2f}%"
+    )
+    curve = []
+    for sigma in (float(s) for s in args.sigmas.split(",")):
+        row = assembler_row(manuals, sigma, args.seed, args.workers, args.points)
+        curve.append(row)
+        print(
+            f"{sigma:6g} {100 * row['component']:9.2f}% {100 * row['step']:7.2f}% "
+            f"{100 * row['mtc']:7.2f}% {row['parts']:6d} {row['seconds']:6.0f}",
+            flush=True,
+        )
+    if args.json:
+        with open(args.json, "w") as fh:
+            json.dump({"seed": args.seed, "manuals": len(manuals), "curve": curve}, fh, indent=1)
+
+
+if __name__ == "__main__":
+    main()

@@ -10,6 +10,7 @@ from pathlib import Path
 
 import click
 
+from benchmark.config import DEFAULT_NOISE
 from benchmark.errors import BenchError
 from legoeca.clitools import MANUALS, SEED, WORKERS, OneLineErrors, user_errors
 from legoeca.manual import MAX_STEPS
@@ -80,9 +81,9 @@ def list_cmd() -> None:
 )
 @click.option(
     "--noise",
-    default="gaussian",
+    default=DEFAULT_NOISE,
     show_default=True,
-    help="Noise of the assembler's manual image, e.g. gaussian:sigma=10-80.",
+    help="Noise of the assembler's manual image (calibrated default), e.g. gaussian:sigma=10-80.",
 )
 @click.option(
     "--corrector-view",

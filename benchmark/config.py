@@ -9,6 +9,10 @@ from benchmark.errors import BenchError
 from legoeca.noise import NoiseConfig
 
 CORRECTOR_VIEWS = ("clean", "noisy")
+#: The benchmark's default noise, calibrated so that the assembler-alone row lands on the
+#: paper's MEPNet row (docs/BENCHMARK.md, "Calibration"; `perf/calibrate_noise.py`). It is
+#: lower than the dataset's default on purpose: the two answer different questions.
+DEFAULT_NOISE = "gaussian:sigma=25"
 ISOLATIONS = ("sandbox", "in-process")
 
 
@@ -20,7 +24,7 @@ class BenchConfig:
 
     corrector: str
     assembler: str = "default"
-    noise: str = "gaussian"
+    noise: str = DEFAULT_NOISE
     corrector_view: str = "clean"
     image_size: int = 512
     points_per_part: int = 10_000

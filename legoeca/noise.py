@@ -1,4 +1,4 @@
-"""Noise added to the manual image before the assembler sees it (FACTS §6).
+"""Noise added to the manual image before the assembler sees it (docs/CONVENTIONS.md §6).
 
 Two models:
 - `gaussian` (default): Gaussian noise drawn in floating point, added, rounded and clipped

@@ -23,7 +23,9 @@ def scene_items(placements: Iterable[Placement], catalog: Catalog | None = None)
 
 
 def step_images(manual: Manual, renderer, catalog: Catalog | None = None) -> Iterator[np.ndarray]:
-    """The manual image of each step: the ground-truth model after that step (FACTS §5)."""
+    """The manual image of each step: the ground-truth model after that step.
+
+    docs/CONVENTIONS.md §5."""
     placed: list[Placement] = []
     for step in manual.steps:
         placed.extend(step.parts)

@@ -19,8 +19,8 @@ import argparse
 import json
 import time
 
-from benchmark.metrics import component_accuracy, mtc, step_accuracy
 from benchmark.config import BenchConfig
+from benchmark.metrics import component_accuracy, mtc, step_accuracy
 from benchmark.runner import results_table, run_benchmark
 from benchmark.sources import generated_manuals
 

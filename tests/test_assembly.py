@@ -1,4 +1,4 @@
-"""Validity rules (FACTS §4), free connection points, pose equality and surface sampling."""
+"""Validity rules (docs/CONVENTIONS.md §4), free connection points, pose equality, sampling."""
 
 import numpy as np
 import pytest

@@ -22,7 +22,8 @@ DOCS = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
 NUMBER = r"-?\d+(?:\.\d+)?"
 NOISE = re.compile(
     r"Default noise \((?P<scope>\w+)\): (?P<model>[\w-]+), sigma "
-    rf"(?:uniform in (?P<lo>{NUMBER})\s*[–-]\s*(?P<hi>{NUMBER})|one of (?P<levels>[\d./]+))"
+    rf"(?:uniform in (?P<lo>{NUMBER})\s*[–-]\s*(?P<hi>{NUMBER})|one of (?P<levels>[\d./]+)"
+    rf"|fixed at (?P<fixed>{NUMBER}))"
     rf"(?:, mean (?P<mean>{NUMBER}))? grey levels"
 )
 COPIES = re.compile(r"Default copies \((?P<scope>\w+)\): (?P<lo>\d+)\s*[–-]\s*(?P<hi>\d+) noisy")
@@ -63,15 +64,20 @@ def _summary(model, lo, hi, levels, mean) -> tuple:
     return (model, shape, float(mean))
 
 
+def _marked_noise(m: re.Match) -> tuple:
+    """The noise distribution a matched marker line states."""
+    levels = m["levels"].split("/") if m["levels"] else None
+    lo, hi = (m["fixed"], m["fixed"]) if m["fixed"] else (m["lo"], m["hi"])
+    return _summary(m["model"], lo, hi, levels, m["mean"] or 0)
+
+
 def documented() -> list[tuple[str, str, str, tuple]]:
     """(file, kind, scope, value) of every marked default in README.md and docs/*.md."""
     found = []
     for path in DOCS:
         text = path.read_text()
         for m in NOISE.finditer(text):
-            levels = m["levels"].split("/") if m["levels"] else None
-            value = _summary(m["model"], m["lo"], m["hi"], levels, m["mean"] or 0)
-            found.append((path.name, "noise", m["scope"], value))
+            found.append((path.name, "noise", m["scope"], _marked_noise(m)))
         for m in COPIES.finditer(text):
             found.append((path.name, "copies", m["scope"], (int(m["lo"]), int(m["hi"]))))
     return found
@@ -115,12 +121,14 @@ def test_every_documented_default_is_the_codes():
             ("scanet-uint8", ("levels", 20.0, 40.0), 0.0),
         ),
         (
+            "Default noise (benchmark): gaussian, sigma fixed at 25 grey levels",
+            ("gaussian", ("uniform", 25.0, 25.0), 0.0),
+        ),
+        (
             "Default noise (dataset): gaussian, sigma uniform in 1.5–2, mean -3 grey levels",
             ("gaussian", ("uniform", 1.5, 2.0), -3.0),
         ),
     ],
 )
 def test_the_marker_reads_what_it_says(line, value):
-    m = NOISE.search(line)
-    levels = m["levels"].split("/") if m["levels"] else None
-    assert _summary(m["model"], m["lo"], m["hi"], levels, m["mean"] or 0) == value
+    assert _marked_noise(NOISE.search(line)) == value

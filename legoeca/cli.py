@@ -151,6 +151,35 @@ def render_manual(seed: int, out: Path, size: int, backend: str | None) -> None:
     help="Offscreen GL backend (default: automatic, or $PYOPENGL_PLATFORM).",
 )
 @click.option(
+    "--executor",
+    type=click.Choice(["local", "dask", "dask-local"]),
+    default="local",
+    show_default=True,
+    help="Where shards are made: local processes, a Dask cluster, or a Dask LocalCluster.",
+)
+@click.option(
+    "--scheduler",
+    default=None,
+    help="--executor dask: the scheduler, tcp://HOST:PORT or a scheduler JSON file.",
+)
+@click.option(
+    "--retries",
+    type=int,
+    default=2,
+    show_default=True,
+    help="Dask executors: new tries of a shard whose task failed or whose worker died.",
+)
+@click.option(
+    "--shard-index",
+    type=int,
+    default=0,
+    show_default=True,
+    help="Job arrays: this job makes shards I, I+K, I+2K, … (see `legoeca merge`).",
+)
+@click.option(
+    "--shard-count", type=int, default=1, show_default=True, help="Job arrays: K, the jobs."
+)
+@click.option(
     "--progress/--no-progress", default=True, show_default=True, help="Show a progress bar."
 )
 @user_errors
@@ -166,9 +195,15 @@ def generate(
     part_crop: int,
     steps_text: str | None,
     backend: str | None,
+    executor: str,
+    scheduler: str | None,
+    retries: int,
+    shard_index: int,
+    shard_count: int,
     progress: bool,
 ) -> None:
     """Generate (or resume) LEGO-ECA: labelled assembler errors in HDF5 shards."""
+    from .executors import ExecutorConfig, TaskFailed
     from .generate import GenerateConfig, ManualFailed, default_workers, parse_steps, run_generate
     from .manual import ManualConfig
     from .noise import NoiseConfig
@@ -185,12 +220,36 @@ def generate(
         workers=workers or default_workers(),
         backend=backend,
     )
+    pool = ExecutorConfig(executor, config.workers, scheduler, retries)
     try:
-        summary = run_generate(config, out, progress=progress, log=lambda m: click.echo(m))
-    except ManualFailed as exc:
+        summary = run_generate(
+            config,
+            out,
+            progress=progress,
+            log=lambda m: click.echo(m),
+            executor=pool,
+            shard_index=shard_index,
+            shard_count=shard_count,
+        )
+    except (ManualFailed, TaskFailed) as exc:
         click.echo(f"Error: {exc}", err=True)
         sys.exit(1)
     click.echo(summary.format())
+
+
+@main.command()
+@click.argument("out", type=click.Path(file_okay=False, path_type=Path))
+@click.argument("parts", nargs=-1, required=True, type=click.Path(file_okay=False, path_type=Path))
+@user_errors
+def merge(out: Path, parts: tuple[Path, ...]) -> None:
+    """Join the part folders of a job array (--shard-index/--shard-count) into dataset OUT."""
+    from .shards.merge import merge_parts
+
+    m = merge_parts(out, parts)
+    click.echo(
+        f"{out}: merged {len(parts)} parts, {len(m.shards)} shards, "
+        f"{sum(s.manuals for s in m.shards)} manuals, {m.examples} examples"
+    )
 
 
 @main.command()

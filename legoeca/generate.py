@@ -3,10 +3,10 @@
 `generate_manual_records(config, index)` is a pure function of (config, index): the manual
 seed comes from the master seed and the index through `numpy.random.SeedSequence`, and every
 random draw after it is seeded from the manual seed. `run_generate` writes shards of
-`shard_size` manuals in parallel (joblib/loky; each task builds its own renderer and assembler
-and is the one writer of its shard), so the bytes of every shard depend on the seed and the
-config only, never on the worker count. A rerun keeps the shards whose checksum matches the
-manifest and redoes the others.
+`shard_size` manuals in parallel (legoeca.executors: loky or Dask; each task builds its own
+renderer and assembler and is the one writer of its shard), so the bytes of every shard depend
+on the seed and the config only, never on the worker count. A rerun keeps the shards whose
+checksum matches the manifest and redoes the others.
 
 Scale: the default ManualConfig averages about 27 steps, with 3-5 (mean 4) noisy copies each,
 so 1429 manuals give about 1429 x 27 x 4 = 154k assembler answers before identical answers
@@ -21,6 +21,7 @@ import importlib
 import json
 import math
 import os
+import socket
 import sys
 import threading
 import time
@@ -33,6 +34,7 @@ import numpy as np
 from .assemblers.base import StepInput, StepPart
 from .assembly import STATUSES, Assembly, Placement, Pose
 from .errors import UserError
+from .executors import ExecutorConfig, open_executor
 from .labels import dedupe, match_and_label
 from .manual import ManualConfig, generate_manual
 from .noise import NoiseConfig, apply_noise
@@ -436,32 +438,49 @@ def run_generate(
     out_dir: Path | str,
     progress: bool = True,
     log: Callable[[str], None] = _stderr,
+    executor: ExecutorConfig | None = None,
+    shard_index: int = 0,
+    shard_count: int = 1,
 ) -> Summary:
-    """Generate (or finish) the dataset in `out_dir`; return the summary of what it holds."""
-    from joblib import Parallel, delayed
+    """Generate (or finish) the dataset in `out_dir`; return the summary of what it holds.
 
-    out_dir = Path(out_dir)
+    `executor` says where the shard tasks run (default: `config.workers` local processes;
+    docs/CLUSTER.md). With `shard_count` K > 1 this run makes only shards `shard_index`,
+    `shard_index` + K, … (one job of an array); `legoeca merge` joins the parts."""
+    if shard_count < 1 or not 0 <= shard_index < shard_count:
+        raise UserError(
+            f"--shard-index {shard_index} --shard-count {shard_count}: need "
+            "0 <= shard index < shard count"
+        )
+    executor = executor or ExecutorConfig(workers=config.workers)
+    shown_dir = Path(out_dir)
+    out_dir = shown_dir.resolve()  # workers may run elsewhere, in another folder
     _prepare_out_dir(out_dir)
     manifest = _resume_plan(config, out_dir, log)
     for stale in out_dir.glob("*" + TEMP_SUFFIX):
         stale.unlink()
     manifest.write(out_dir)
     done = {e.index for e in manifest.shards}
-    todo = [s for s in range(config.n_shards) if s not in done]
+    mine = range(shard_index, config.n_shards, shard_count)
+    todo = [s for s in mine if s not in done]
     if todo:
         from .render import select_backend
 
-        # decide the GL backend once, here: workers inherit PYOPENGL_PLATFORM
+        # decide the GL backend once, here: workers inherit PYOPENGL_PLATFORM (and the config)
         config = replace(config, backend=select_backend(config.backend))
     t0 = time.perf_counter()
     timings: dict[str, float] = {}
     made_examples = 0
-    kept_manuals = sum(e.manuals for e in manifest.shards)
-    with _progress_queue(config.manuals, kept_manuals, progress and bool(todo)) as queue:
-        jobs = (delayed(make_shard)(config, s, out_dir, queue) for s in todo)
-        n_jobs = max(1, min(config.workers, len(todo)))
-        runner = Parallel(n_jobs=n_jobs, backend="loky", return_as="generator_unordered")
-        for entry, t in runner(jobs):
+    total = sum(len(config.shard_manuals(s)) for s in mine)
+    kept_manuals = sum(e.manuals for e in manifest.shards if e.index in mine)
+    with (
+        open_executor(executor) if todo else contextlib.nullcontext() as pool,
+        _progress_queue(pool, total, kept_manuals, progress and bool(todo)) as queue,
+    ):
+        tasks = [(make_shard, config, s, out_dir, queue) for s in todo]
+        names = [f"shard {s} ({SHARD_PATTERN.format(s)})" for s in todo]
+        results = pool.map_unordered(_shard_task, tasks, names, _FINAL, log) if todo else ()
+        for _, (entry, t) in results:
             manifest.shards.append(entry)
             manifest.write(out_dir)
             made_examples += entry.examples
@@ -481,23 +500,38 @@ def run_generate(
         kept=sorted(done),
         made=sorted(todo),
         timings=timings,
-        out_dir=out_dir,
+        out_dir=shown_dir,
         examples_made=made_examples,
     )
 
 
+# a failure of these kinds is the same on every try: the run stops at once
+_FINAL = (ManualFailed, UserError)
+
+
+def _shard_task(make: Callable, config: GenerateConfig, shard: int, out_dir: Path, progress):
+    """`make(config, shard, out_dir, progress)` in a worker, once it is clear that the worker
+    sees the run's folder: shards are written where the run's manifest is (a filesystem the
+    client and every worker share, docs/CLUSTER.md)."""
+    if not (out_dir / MANIFEST).is_file():
+        raise UserError(
+            f"worker on {socket.gethostname()} cannot see {out_dir / MANIFEST}: the output "
+            "folder must be on a filesystem shared by every worker"
+        )
+    return make(config, shard, out_dir, progress)
+
+
 @contextlib.contextmanager
-def _progress_queue(total: int, initial: int, show: bool):
-    """A queue workers `put(1)` into after each manual, drained into a tqdm bar by a thread."""
+def _progress_queue(pool, total: int, initial: int, show: bool):
+    """A queue workers `put(1)` into after each manual (the executor's kind: on Dask it works
+    across machines), drained into a tqdm bar by a thread. A retried shard's manuals are
+    counted again, so the bar stops at `total`."""
     if not show:
         yield None
         return
-    import multiprocessing
-
     from tqdm import tqdm
 
-    with multiprocessing.Manager() as mgr:
-        queue = mgr.Queue()
+    with pool.queue() as queue:
         bar = tqdm(
             total=total,
             initial=initial,
@@ -509,7 +543,8 @@ def _progress_queue(total: int, initial: int, show: bool):
 
         def drain() -> None:
             while queue.get() is not None:
-                bar.update(1)
+                if bar.n < total:
+                    bar.update(1)
 
         thread = threading.Thread(target=drain, daemon=True)
         thread.start()

@@ -6,6 +6,7 @@ Each command is a thin wrapper over :mod:`benchmark.protocol`, :mod:`benchmark.m
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 
 import click
@@ -102,6 +103,18 @@ def list_cmd() -> None:
     help="Parallel processes (results do not depend on it).",
 )
 @click.option(
+    "--executor",
+    type=click.Choice(["local", "dask", "dask-local"]),
+    default="local",
+    show_default=True,
+    help="Where manuals run: local processes, a Dask cluster, or a Dask LocalCluster.",
+)
+@click.option(
+    "--scheduler",
+    default=None,
+    help="--executor dask: the scheduler, tcp://HOST:PORT or a scheduler JSON file.",
+)
+@click.option(
     "--points-per-part",
     type=click.IntRange(1),
     default=10_000,
@@ -140,6 +153,8 @@ def run(
     corrector_view: str,
     out: Path | None,
     workers: int,
+    executor: str,
+    scheduler: str | None,
     points_per_part: int,
     image_size: int,
     pictures: int,
@@ -148,9 +163,11 @@ def run(
     """Run corrector MODEL (a name from `list`, or module:attr) on the test manuals."""
     from benchmark.protocol import BenchConfig, dataset_manuals, generated_manuals, run_benchmark
     from benchmark.registry import find_corrector
+    from legoeca.executors import ExecutorConfig, TaskFailed
     from legoeca.manual import ManualConfig
 
     find_corrector(model)  # an unknown name fails here, before any work
+    pool = ExecutorConfig(executor, workers, scheduler)
     if data is not None and n_manuals is not None:
         raise BenchError("give either --data DIR or --manuals N, not both")
     config = BenchConfig(
@@ -184,7 +201,11 @@ def run(
             "manual_config": {"min_steps": lo, "max_steps": hi},
         }
     out = out if out is not None else Path("bench-out") / model.replace(":", "_")
-    results = run_benchmark(manuals, config, progress=progress)
+    try:
+        results = run_benchmark(manuals, config, progress=progress, executor=pool)
+    except TaskFailed as exc:
+        click.echo(f"Error: {exc}", err=True)
+        sys.exit(1)
     click.echo(write_run_outputs(out, results, manuals, config, source, pictures))
 
 

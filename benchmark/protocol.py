@@ -485,9 +485,11 @@ def run_benchmark(
     progress: bool = True,
     assembler: Any = None,
     renderer_factory: Callable[[int], Any] | None = None,
+    executor: Any = None,
 ) -> list[ManualResult]:
-    """Run every manual (in parallel over ``config.workers`` processes) and return the results
-    in the order of ``manuals``; the output does not depend on the worker count.
+    """Run every manual (in parallel over ``config.workers`` processes, or on the executor
+    ``executor``, a :class:`legoeca.executors.ExecutorConfig`) and return the results in the
+    order of ``manuals``; the output depends on neither the worker count nor the executor.
 
     ``assembler`` (a factory called with the renderer, or an instance; default: the one named
     in ``config.assembler``) and ``renderer_factory`` (image size -> renderer) are hooks for
@@ -511,7 +513,7 @@ def run_benchmark(
     )
     results: list[ManualResult] = []
     try:
-        if config.workers == 1:
+        if config.workers == 1 and (executor is None or executor.kind == "local"):
             tools = make_tools(config, renderer_factory, assembler)
             try:
                 for m in manuals:
@@ -519,14 +521,21 @@ def run_benchmark(
                     bar.update(1)
             finally:
                 tools.close()
-        else:
-            from joblib import Parallel, delayed
+        else:  # chunks of manuals on local processes or a Dask cluster, joined in order
+            from legoeca.errors import UserError
+            from legoeca.executors import ExecutorConfig, open_executor
 
-            chunks = _chunks(manuals, 4 * config.workers)
-            jobs = (delayed(_run_chunk)(c, config, assembler, renderer_factory) for c in chunks)
-            for chunk_result in Parallel(n_jobs=config.workers, return_as="generator")(jobs):
-                results.extend(chunk_result)
-                bar.update(len(chunk_result))
+            with open_executor(executor or ExecutorConfig(workers=config.workers)) as pool:
+                chunks = _chunks(manuals, 4 * pool.workers)
+                tasks = [(c, config, assembler, renderer_factory) for c in chunks]
+                names = [f"manuals {manual_id(c[0])}..{manual_id(c[-1])}" for c in chunks]
+                done: dict[int, list[ManualResult]] = {}
+                for i, chunk_result in pool.map_unordered(
+                    _run_chunk, tasks, names, (BenchError, UserError)
+                ):
+                    done[i] = chunk_result
+                    bar.update(len(chunk_result))
+            results = [r for i in range(len(chunks)) for r in done[i]]
     finally:
         bar.close()
     return results

@@ -161,6 +161,10 @@ class ShardWriter:
                 )
             ds.resize(start + n, axis=0)
             ds[start : start + n] = data
+            # write the chunks now: if they waited for the handle's close, whatever keeps a
+            # handle alive a little longer (a profiler sampling frames, as Dask workers do)
+            # would move them in the file and change the bytes
+            ds.flush()
         self.rows[table] = start + n
 
     def add_manual(self, rec: ManualRecord) -> None:

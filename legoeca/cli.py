@@ -48,11 +48,18 @@ def parts(fmt: str) -> None:
 
 
 @main.command()
-def doctor() -> None:
+@click.option(
+    "--check", is_flag=True, help="Exit 1 unless the backend a run would use works (healthcheck)."
+)
+def doctor(check: bool) -> None:
     """Print versions and which offscreen rendering backends work here."""
-    from .doctor import format_doctor
+    from . import doctor as doc
 
-    click.echo(format_doctor())
+    probes = doc.probe_backends(doc.SUPPORTED)
+    click.echo(doc.format_doctor(doc.doctor_report(probes)))
+    if check and not doc.backend_works(probes):
+        click.echo("Error: no offscreen GL backend that a run would use works here", err=True)
+        sys.exit(1)
 
 
 @main.command("render-manual")

@@ -33,15 +33,23 @@ def _version(dist: str, hint: str) -> str:
         return f"missing ({hint})"
 
 
-def doctor_report() -> list[tuple[str, str]]:
+def doctor_report(probes: dict | None = None) -> list[tuple[str, str]]:
     """(label, value) rows: Python, package versions, each GL backend's status, the one used."""
     rows = [("python", f"{platform.python_version()} ({platform.python_implementation()})")]
     rows += [(label, _version(dist, hint)) for dist, label, hint in PACKAGES]
-    probes = probe_backends(SUPPORTED)
+    probes = probe_backends(SUPPORTED) if probes is None else probes
     for name, probe in probes.items():
         rows.append((f"backend {name}", f"ok: {probe.detail}" if probe.ok else f"no: {probe.hint}"))
     rows.append(("backend used", _backend_used(probes)))
     return rows
+
+
+def backend_works(probes: dict) -> bool:
+    """Whether the backend a Renderer here would use opens a context (`doctor --check`)."""
+    env = os.environ.get(ENV_VAR)
+    if env:
+        return env in SUPPORTED and probes[env].ok
+    return choose_backend(probes) is not None
 
 
 def _backend_used(probes: dict) -> str:

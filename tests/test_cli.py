@@ -41,3 +41,20 @@ def test_doctor_reports_backends():
     assert result.exit_code == 0, result.output
     text = result.output.lower()
     assert "python" in text and "osmesa" in text and "egl" in text
+
+
+def test_doctor_check_fails_without_a_working_backend(monkeypatch):
+    from legoeca import doctor
+    from legoeca.render.backend import Probe
+
+    broken = {n: Probe(n, False, f"lib{n} not found") for n in ("egl", "osmesa")}
+    monkeypatch.setattr(doctor, "probe_backends", lambda names: broken)
+    monkeypatch.delenv("PYOPENGL_PLATFORM", raising=False)
+    result = CliRunner().invoke(main, ["doctor", "--check"])
+    assert result.exit_code == 1 and "no offscreen GL backend" in result.output
+    assert CliRunner().invoke(main, ["doctor"]).exit_code == 0  # the report alone never fails
+    working = dict(broken, osmesa=Probe("osmesa", True, "llvmpipe | 4.5 Mesa"))
+    monkeypatch.setattr(doctor, "probe_backends", lambda names: working)
+    assert CliRunner().invoke(main, ["doctor", "--check"]).exit_code == 0
+    monkeypatch.setenv("PYOPENGL_PLATFORM", "egl")  # a forced backend must itself work
+    assert CliRunner().invoke(main, ["doctor", "--check"]).exit_code == 1

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import click
 
-from .clitools import MANUALS, SEED, WORKERS, OneLineErrors, user_errors
+from .clitools import MANUALS, MAX_MANUALS, SEED, WORKERS, OneLineErrors, user_errors
 from .errors import UserError
 
 
@@ -199,20 +199,24 @@ def render_manual(seed: int, out: Path, size: int, backend: str | None) -> None:
 )
 @click.option(
     "--retries",
-    type=int,
+    type=click.IntRange(0, 100),
     default=2,
     show_default=True,
     help="Dask executors: new tries of a shard whose task failed or whose worker died.",
 )
 @click.option(
     "--shard-index",
-    type=int,
+    type=click.IntRange(0, MAX_MANUALS),
     default=0,
     show_default=True,
     help="Job arrays: this job makes shards I, I+K, I+2K, … (see `legoeca merge`).",
 )
 @click.option(
-    "--shard-count", type=int, default=1, show_default=True, help="Job arrays: K, the jobs."
+    "--shard-count",
+    type=click.IntRange(1, MAX_MANUALS),
+    default=1,
+    show_default=True,
+    help="Job arrays: K, the jobs.",
 )
 @click.option(
     "--progress/--no-progress", default=True, show_default=True, help="Show a progress bar."

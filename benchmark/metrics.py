@@ -25,7 +25,6 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
-from scipy.spatial import cKDTree
 
 from benchmark.errors import BenchError
 
@@ -34,12 +33,6 @@ METRICS_VERSION = "1"
 STATUSES: tuple[str, ...] = ("correct", "position", "rotation", "both")
 
 STEP_KEYS: tuple[str, str] = ("manual", "step")
-
-#: Extent of the 130^3 occupancy grid in LDU (x, y, z); Chamfer coordinates are divided by it.
-CD_NORMALISER_LDU: tuple[float, float, float] = (1300.0, 520.0, 1300.0)
-
-#: Chamfer distances are reported multiplied by this factor (paper, Table 1 caption).
-CD_SCALE = 1e5
 
 PER_PART_COLUMNS: list[str] = [
     "manual",
@@ -181,66 +174,6 @@ def misplacement_rate(df: pd.DataFrame) -> float | None:
     return float((asm & ~cor).sum() / n_right)
 
 
-def chamfer_distance(a: np.ndarray, b: np.ndarray) -> float:
-    """Chamfer distance between two point clouds in LDU, as reported in Table 1 (x 1e5).
-
-    Definition (paper, after Fan et al., CVPR 2017; normalisation from the MEPNet code):
-    CD(A, B) = mean_{a in A} min_{b in B} |a - b|^2 + mean_{b in B} min_{a in A} |a - b|^2,
-    computed after dividing x, y, z by (1300, 520, 1300) LDU (the extent of the occupancy
-    grid), then multiplied by 1e5. Choices: distances are *squared* Euclidean and each
-    direction is a *mean* (not a sum), so the two clouds may have different sizes; the
-    sampling of the clouds (10,000 seeded points per part surface) happens upstream; empty,
-    non-(N, 3) or non-finite input raises ``ValueError``. Identical clouds give 0.
-    """
-    clouds = []
-    for name, cloud in (("a", a), ("b", b)):
-        arr = np.asarray(cloud, dtype=float)
-        if arr.ndim != 2 or arr.shape[1] != 3:
-            raise ValueError(f"chamfer_distance: {name} must have shape (N, 3), got {arr.shape}")
-        if arr.shape[0] == 0:
-            raise ValueError(f"chamfer_distance: point cloud {name} is empty")
-        if not np.isfinite(arr).all():
-            raise ValueError(f"chamfer_distance: point cloud {name} has non-finite coordinates")
-        clouds.append(arr / np.asarray(CD_NORMALISER_LDU))
-    pa, pb = clouds
-    d_ab, _ = cKDTree(pb).query(pa, k=1)
-    d_ba, _ = cKDTree(pa).query(pb, k=1)
-    return float((np.mean(d_ab**2) + np.mean(d_ba**2)) * CD_SCALE)
-
-
-def chamfer_distance_twins(
-    a: np.ndarray, b: np.ndarray, a_twin: np.ndarray, b_twin: np.ndarray
-) -> float:
-    """:func:`chamfer_distance` of ``a`` and ``b``, faster when many points occur in both.
-
-    ``a_twin[i]`` (bool) promises that ``a[i]`` also occurs, bit for bit, in ``b`` (and
-    ``b_twin`` the same for ``b``): its nearest-neighbour distance is 0 and is not searched.
-    The result equals ``chamfer_distance(a, b)`` exactly when the promises hold; the benchmark
-    uses it for parts that sit at the same pose, with the same samples, in both shapes.
-    """
-    pa, pb = (np.asarray(c, dtype=float) for c in (a, b))
-    for name, arr, twin in (("a", pa, a_twin), ("b", pb, b_twin)):
-        if arr.ndim != 2 or arr.shape[1] != 3 or arr.shape[0] == 0:
-            raise ValueError(f"chamfer_distance: {name} must have shape (N, 3), N > 0")
-        if not np.isfinite(arr).all():
-            raise ValueError(f"chamfer_distance: point cloud {name} has non-finite coordinates")
-        if np.shape(twin) != (arr.shape[0],):
-            raise ValueError(f"chamfer_distance: {name}_twin must have one flag per point")
-    scale = np.asarray(CD_NORMALISER_LDU)
-    pa, pb = pa / scale, pb / scale
-    d_ab = np.zeros(len(pa))
-    d_ba = np.zeros(len(pb))
-    ask_a, ask_b = ~np.asarray(a_twin, bool), ~np.asarray(b_twin, bool)
-    # unbalanced trees with larger leaves answer these surface-sample queries faster, with the
-    # same result (measured on 1M points: 7.0 s balanced, 5.2 s unbalanced, 4.0 s with leaves of 64)
-    tree = {"balanced_tree": False, "compact_nodes": False, "leafsize": 64}
-    if ask_a.any():
-        d_ab[ask_a] = cKDTree(pb, **tree).query(pa[ask_a], k=1)[0]
-    if ask_b.any():
-        d_ba[ask_b] = cKDTree(pa, **tree).query(pb[ask_b], k=1)[0]
-    return float((np.mean(d_ab**2) + np.mean(d_ba**2)) * CD_SCALE)
-
-
 def confusion(df: pd.DataFrame) -> pd.DataFrame:
     """Status confusion matrix (paper, figure 8): counts of true status x predicted status.
 
@@ -267,18 +200,21 @@ def confusion(df: pd.DataFrame) -> pd.DataFrame:
     )
 
 
-def score(df: pd.DataFrame, cd: dict | None = None) -> dict:
+def score(df: pd.DataFrame, cd: dict | None = None, columns: dict | None = None) -> dict:
     """All Table 1 metrics for the assembler alone and after correction.
 
     Returns ``{"assembler": M, "corrected": M}`` with M = ``{"component_acc", "step_acc",
-    "mtc", "cr", "mpr", "cd"}``. Choices: the assembler row scores ``asm_correct`` and the
-    corrected row ``cor_correct``; CR and MPR compare the two, so they are ``None`` for the
-    assembler row (the paper prints "--"); ``cd`` comes from the optional ``cd`` dict
-    ``{"assembler": float, "corrected": float}`` because the Chamfer distance needs the 3-D
-    shapes and is computed elsewhere, else ``None``.
+    "mtc", "cr", "mpr", "cd"}``. Choices: each row scores its column of ``columns`` (default:
+    the assembler row ``asm_correct``, the corrected row ``cor_correct``); CR and MPR always
+    compare ``cor_correct`` with ``asm_correct`` (the poses the corrector was shown), so they
+    are ``None`` for the assembler row (the paper prints "--"); ``cd`` comes from the optional
+    ``cd`` dict ``{"assembler": float, "corrected": float}`` because the Chamfer distance needs
+    the 3-D shapes and is computed elsewhere, else ``None``.
     """
+    columns = columns or {"assembler": "asm_correct", "corrected": "cor_correct"}
     rows = {}
-    for key, col in (("assembler", "asm_correct"), ("corrected", "cor_correct")):
+    for key in ("assembler", "corrected"):
+        col = columns[key]
         _require(df, [col])
         cd_value = None if cd is None else cd.get(key)
         rows[key] = {
@@ -295,19 +231,25 @@ def score(df: pd.DataFrame, cd: dict | None = None) -> dict:
 
 
 def score_setwise(df: pd.DataFrame, cd: dict | None = None) -> dict:
-    """Table 1 rows of a setwise benchmark run: like :func:`score`, but the assembler row
-    comes from the assembler-alone chain when the table has its ``alone_correct`` column.
+    """Table 1 rows of a setwise benchmark run: :func:`score` with each row scored by the
+    chain :mod:`benchmark.chains` declares for it (the assembler row: the assembler-alone
+    chain ``alone_correct``, the paper's "MEPNet" row, when the table has it).
 
     In the setwise protocol the assembler's poses inside the corrected chain (``asm_correct``,
     what the corrector was shown; CR and MPR compare against them) differ from a chain where
-    nobody corrects (``alone_correct``, the paper's "MEPNet" row). Without that column this
-    is :func:`score`.
+    nobody corrects. Without an ``alone_correct`` column this is :func:`score`.
     """
-    rows = score(df, cd)
-    if "alone_correct" in df.columns:
-        alone = df.assign(asm_correct=df["alone_correct"])
-        rows["assembler"] = score(alone, cd)["assembler"]
-    return rows
+    from benchmark.chains import row_columns
+
+    return score(df, cd, row_columns(df.columns))
+
+
+def invalid_corrected_share(df: pd.DataFrame) -> float | None:
+    """Share of corrected poses that are not valid placements on the predicted shape they were
+    added to (``cor_valid == 0``); ``None`` for a table without that column or without rows."""
+    if "cor_valid" not in df.columns or df.empty:
+        return None
+    return float(1.0 - _binary(df["cor_valid"], "cor_valid").mean())
 
 
 # --------------------------------------------------------------------------- per_part.csv

@@ -1,9 +1,9 @@
 """Procedural manuals ("Synthetic LEGO"): connected models built step by step, seeded.
 
 A manual is a pure function of (seed, config): same seed, same manual, bit for bit.
-Every step is valid against the shape so far (FACTS §4), and each new part is at least half
-visible from the manual's camera (and does not hide the step's other parts), so the manual
-image shows it.
+Every step is valid against the shape so far (docs/CONVENTIONS.md §4), and each new part is
+at least half visible from the manual's camera (and does not hide the step's other parts),
+so the manual image shows it.
 """
 
 from __future__ import annotations
@@ -17,6 +17,7 @@ from .assembly import Assembly, Placement, Pose
 from .camera import Camera
 from .colors import LDRAW_COLORS
 from .parts import Catalog, default_catalog
+from .seeds import manual_layout_rng
 from .visibility import view_basis, visible_shares
 
 # Relative frequency of each kind among the parts a step adds (base plates excluded).
@@ -128,7 +129,7 @@ class _Sampler:
     """Draws parts, colours and placements for one manual from one seeded generator."""
 
     def __init__(self, seed: int, config: ManualConfig, catalog: Catalog) -> None:
-        self.rng = np.random.default_rng(np.random.SeedSequence([seed, 0x1E60]))
+        self.rng = manual_layout_rng(seed)
         self.cfg = config
         self.catalog = catalog
         self.pool = [

@@ -1,0 +1,53 @@
+"""The options of one benchmark run, checked when it is made."""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+
+from benchmark.errors import BenchError
+from legoeca.noise import NoiseConfig
+
+CORRECTOR_VIEWS = ("clean", "noisy")
+#: The benchmark's default noise, calibrated so that the assembler-alone row lands on the
+#: paper's MEPNet row (docs/BENCHMARK.md, "Calibration"; `perf/calibrate_noise.py`). It is
+#: lower than the dataset's default on purpose: the two answer different questions.
+DEFAULT_NOISE = "gaussian:sigma=25"
+ISOLATIONS = ("sandbox", "in-process")
+
+
+@dataclass(frozen=True)
+class BenchConfig:
+    """One benchmark run: which corrector and assembler, the noise, the view, the sizes, the
+    seed, the worker count and where the corrector runs (neither of the last two changes a
+    result; ``in-process`` is for tests and debugging, it does not seal the corrector)."""
+
+    corrector: str
+    assembler: str = "default"
+    noise: str = DEFAULT_NOISE
+    corrector_view: str = "clean"
+    image_size: int = 512
+    points_per_part: int = 10_000
+    seed: int = 0
+    workers: int = 1
+    isolation: str = "sandbox"
+    #: plug-in options the corrector is built with (``PluginEnv.options``), e.g. ``checkpoint``
+    corrector_options: dict[str, str] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        if self.corrector_view not in CORRECTOR_VIEWS:
+            raise BenchError(
+                f"corrector view {self.corrector_view!r} is not one of {', '.join(CORRECTOR_VIEWS)}"
+            )
+        if self.image_size < 16:
+            raise BenchError(f"image size {self.image_size} is too small (at least 16)")
+        if self.points_per_part < 1:
+            raise BenchError(f"points per part must be at least 1, got {self.points_per_part}")
+        if self.isolation not in ISOLATIONS:
+            raise BenchError(f"isolation {self.isolation!r} is not one of {', '.join(ISOLATIONS)}")
+        if self.workers < 1:
+            raise BenchError(f"workers must be at least 1, got {self.workers}")
+        NoiseConfig.parse(self.noise)  # fail early, in the main process, on a bad --noise
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)

@@ -6,6 +6,7 @@ Each command is a thin wrapper over :mod:`benchmark.runner`, :mod:`benchmark.met
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 
 import click
@@ -106,6 +107,18 @@ def list_cmd() -> None:
     help="Parallel processes (results do not depend on it).",
 )
 @click.option(
+    "--executor",
+    type=click.Choice(["local", "dask", "dask-local"]),
+    default="local",
+    show_default=True,
+    help="Where manuals run: local processes, a Dask cluster, or a Dask LocalCluster.",
+)
+@click.option(
+    "--scheduler",
+    default=None,
+    help="--executor dask: the scheduler, tcp://HOST:PORT or a scheduler JSON file.",
+)
+@click.option(
     "--points-per-part",
     type=click.IntRange(1, MAX_POINTS_PER_PART),
     default=10_000,
@@ -157,6 +170,8 @@ def run(
     corrector_view: str,
     out: Path | None,
     workers: int,
+    executor: str,
+    scheduler: str | None,
     points_per_part: int,
     image_size: int,
     pictures: int,
@@ -169,11 +184,13 @@ def run(
     from benchmark.registry import ASSEMBLERS, CORRECTORS
     from benchmark.runner import run_benchmark
     from benchmark.sources import dataset_manuals, generated_manuals
+    from legoeca.executors import ExecutorConfig, TaskFailed
     from legoeca.manual import ManualConfig
     from legoeca.plugins import find
 
     find(CORRECTORS, model)  # an unknown name fails here, before any work
     find(ASSEMBLERS, assembler)
+    pool = ExecutorConfig(executor, workers, scheduler)
     if data is not None and n_manuals is not None:
         raise BenchError("give either --data DIR or --manuals N, not both")
     config = BenchConfig(
@@ -213,7 +230,13 @@ def run(
     out = out if out is not None else Path("bench-out") / model.replace(":", "_")
     out.mkdir(parents=True, exist_ok=True)
     hidden = [p for p in (data, out) if p is not None]  # covered in the corrector's sandbox
-    results = run_benchmark(manuals, config, progress=progress, hidden_paths=hidden)
+    try:
+        results = run_benchmark(
+            manuals, config, progress=progress, hidden_paths=hidden, executor=pool
+        )
+    except TaskFailed as exc:
+        click.echo(f"Error: {exc}", err=True)
+        sys.exit(1)
     click.echo(write_run_outputs(out, results, manuals, config, source, pictures))
 
 

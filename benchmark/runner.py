@@ -18,6 +18,7 @@ from benchmark.errors import BenchError
 from benchmark.metrics import PER_PART_COLUMNS, score_setwise
 from benchmark.registry import build_corrector
 from benchmark.setwise import ManualResult, run_manual
+from benchmark.sources import manual_id
 from legoeca.manual import Manual
 from legoeca.parts import default_catalog
 from legoeca.tools import open_tools
@@ -114,9 +115,11 @@ def run_benchmark(
     assembler: Any = None,
     renderer_factory: RendererFactory | None = None,
     hidden_paths: Sequence[Path | str] = (),
+    executor: Any = None,
 ) -> list[ManualResult]:
-    """Run every manual (in parallel over ``config.workers`` processes) and return the results
-    in the order of ``manuals``; the output does not depend on the worker count.
+    """Run every manual (in parallel over ``config.workers`` processes, or on the executor
+    ``executor``, a :class:`legoeca.executors.ExecutorConfig`) and return the results in the
+    order of ``manuals``; the output depends on neither the worker count nor the executor.
 
     ``assembler`` (a factory called with the env, or an instance; default: the spec in
     ``config.assembler``) and ``renderer_factory`` (image size -> renderer) are hooks for
@@ -141,22 +144,26 @@ def run_benchmark(
     )
     results: list[ManualResult] = []
     try:
-        if config.workers == 1:
+        if config.workers == 1 and (executor is None or executor.kind == "local"):
             with _process(config, assembler, renderer_factory, hidden_paths) as run:
                 for m in manuals:
                     results.append(run(m))
                     bar.update(1)
-        else:
-            from joblib import Parallel, delayed
+        else:  # chunks of manuals on local processes or a Dask cluster, joined in order
+            from legoeca.errors import UserError
+            from legoeca.executors import ExecutorConfig, open_executor
 
-            chunks = _chunks(manuals, 4 * config.workers)
-            jobs = (
-                delayed(_run_chunk)(c, config, assembler, renderer_factory, hidden_paths)
-                for c in chunks
-            )
-            for chunk_result in Parallel(n_jobs=config.workers, return_as="generator")(jobs):
-                results.extend(chunk_result)
-                bar.update(len(chunk_result))
+            with open_executor(executor or ExecutorConfig(workers=config.workers)) as pool:
+                chunks = _chunks(manuals, 4 * pool.workers)
+                tasks = [(c, config, assembler, renderer_factory, hidden_paths) for c in chunks]
+                names = [f"manuals {manual_id(c[0])}..{manual_id(c[-1])}" for c in chunks]
+                done: dict[int, list[ManualResult]] = {}
+                for i, chunk_result in pool.map_unordered(
+                    _run_chunk, tasks, names, (BenchError, UserError)
+                ):
+                    done[i] = chunk_result
+                    bar.update(len(chunk_result))
+            results = [r for i in range(len(chunks)) for r in done[i]]
     finally:
         bar.close()
     return results

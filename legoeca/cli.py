@@ -8,7 +8,7 @@ from pathlib import Path
 
 import click
 
-from .clitools import MANUALS, SEED, WORKERS, OneLineErrors, user_errors
+from .clitools import MANUALS, MAX_MANUALS, SEED, WORKERS, OneLineErrors, user_errors
 from .errors import UserError
 
 
@@ -74,11 +74,18 @@ def parts_markdown(records: list[dict]) -> str:
 
 
 @main.command()
-def doctor() -> None:
+@click.option(
+    "--check", is_flag=True, help="Exit 1 unless the backend a run would use works (healthcheck)."
+)
+def doctor(check: bool) -> None:
     """Print versions and which offscreen rendering backends work here."""
-    from .doctor import format_doctor
+    from . import doctor as doc
 
-    click.echo(format_doctor())
+    probes = doc.probe_backends(doc.SUPPORTED)
+    click.echo(doc.format_doctor(doc.doctor_report(probes)))
+    if check and not doc.backend_works(probes):
+        click.echo("Error: no offscreen GL backend that a run would use works here", err=True)
+        sys.exit(1)
 
 
 @main.command("render-manual")
@@ -179,6 +186,39 @@ def render_manual(seed: int, out: Path, size: int, backend: str | None) -> None:
     help="Offscreen GL backend (default: automatic, or $PYOPENGL_PLATFORM).",
 )
 @click.option(
+    "--executor",
+    type=click.Choice(["local", "dask", "dask-local"]),
+    default="local",
+    show_default=True,
+    help="Where shards are made: local processes, a Dask cluster, or a Dask LocalCluster.",
+)
+@click.option(
+    "--scheduler",
+    default=None,
+    help="--executor dask: the scheduler, tcp://HOST:PORT or a scheduler JSON file.",
+)
+@click.option(
+    "--retries",
+    type=click.IntRange(0, 100),
+    default=2,
+    show_default=True,
+    help="Dask executors: new tries of a shard whose task failed or whose worker died.",
+)
+@click.option(
+    "--shard-index",
+    type=click.IntRange(0, MAX_MANUALS),
+    default=0,
+    show_default=True,
+    help="Job arrays: this job makes shards I, I+K, I+2K, … (see `legoeca merge`).",
+)
+@click.option(
+    "--shard-count",
+    type=click.IntRange(1, MAX_MANUALS),
+    default=1,
+    show_default=True,
+    help="Job arrays: K, the jobs.",
+)
+@click.option(
     "--progress/--no-progress", default=True, show_default=True, help="Show a progress bar."
 )
 @user_errors
@@ -194,9 +234,15 @@ def generate(
     part_crop: int,
     steps_text: str | None,
     backend: str | None,
+    executor: str,
+    scheduler: str | None,
+    retries: int,
+    shard_index: int,
+    shard_count: int,
     progress: bool,
 ) -> None:
     """Generate (or resume) LEGO-ECA: labelled assembler errors in HDF5 shards."""
+    from .executors import ExecutorConfig, TaskFailed
     from .generate import GenerateConfig, ManualFailed, default_workers, parse_steps, run_generate
     from .manual import ManualConfig
     from .noise import NoiseConfig
@@ -216,12 +262,36 @@ def generate(
         workers=default_workers() if workers is None else workers,
         backend=backend,
     )
+    pool = ExecutorConfig(executor, config.workers, scheduler, retries)
     try:
-        summary = run_generate(config, out, progress=progress, log=lambda m: click.echo(m))
-    except ManualFailed as exc:
+        summary = run_generate(
+            config,
+            out,
+            progress=progress,
+            log=lambda m: click.echo(m),
+            executor=pool,
+            shard_index=shard_index,
+            shard_count=shard_count,
+        )
+    except (ManualFailed, TaskFailed) as exc:
         click.echo(f"Error: {exc}", err=True)
         sys.exit(1)
     click.echo(summary.format())
+
+
+@main.command()
+@click.argument("out", type=click.Path(file_okay=False, path_type=Path))
+@click.argument("parts", nargs=-1, required=True, type=click.Path(file_okay=False, path_type=Path))
+@user_errors
+def merge(out: Path, parts: tuple[Path, ...]) -> None:
+    """Join the part folders of a job array (--shard-index/--shard-count) into dataset OUT."""
+    from .shards.merge import merge_parts
+
+    m = merge_parts(out, parts)
+    click.echo(
+        f"{out}: merged {len(parts)} parts, {len(m.shards)} shards, "
+        f"{sum(s.manuals for s in m.shards)} manuals, {m.examples} examples"
+    )
 
 
 @main.command()

@@ -26,6 +26,8 @@ type, colour and yaw, pasted at the nearest pixel.
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 
 import numpy as np
@@ -38,6 +40,8 @@ from .base import CorrectorEnv, Decision, StepView
 from .sprites import Placed, SpriteCache
 
 BIG = np.float32(3 * 255.0**2)  # cost of a pixel that falls outside the image
+BITS = 20  # bits per coordinate when candidate rows are packed into one int64
+CHUNK = 256  # candidate offsets scored together by the cheap pass (keeps arrays in cache)
 HARD_REASONS = ("overlaps the shape", "outside the 130³ grid", "below the ground")
 
 
@@ -80,26 +84,30 @@ class RenderCompareCorrector:
         before = self.env.renderer.render(
             scene_items(view.shape.placements, catalog), cam, color=True, masks=False, depth=True
         )
-        base_color = before.color.astype(np.float32)
-        base_depth = before.depth.astype(np.float32)
+        frame = _Frame(manual, before.color.astype(np.float32), before.depth.astype(np.float32))
+        # the poses each part was last kept under: the same poses give the same answer again
+        kept: list[list[Pose] | None] = [None] * len(poses)
         for _ in range(self.config.passes):
             moved = False
             for i, part in enumerate(view.parts):
+                if kept[i] == poses:
+                    continue
                 others = [j for j in range(len(poses)) if j != i]
-                rest_c, rest_d = base_color.copy(), base_depth.copy()
-                for j in others:
-                    placed = self.sprites.place(cam, self._key(view, j, poses[j]), poses[j])
-                    _paste(rest_c, rest_d, placed, self.config.depth_tol)
-                rest_err = np.sum((rest_c - manual) ** 2, axis=-1)
+                placed = [
+                    self.sprites.place(cam, self._key(view, j, poses[j]), poses[j]) for j in others
+                ]
                 shape = view.shape.copy()
                 for j in others:
                     shape.add(
                         Placement(view.parts[j].part_id, poses[j], view.parts[j].color), check=False
                     )
-                best = self._best(view, i, poses[i], shape, manual, rest_err, rest_d)
+                with frame.rest(placed, self.config.depth_tol):
+                    best = self._best(view, i, poses[i], shape, frame)
                 if best is not None and not _same(catalog, part.part_id, best, poses[i]):
                     poses[i] = best
                     moved = True
+                else:
+                    kept[i] = list(poses)
             if not moved:
                 break
         out: list[Decision] = []
@@ -113,14 +121,7 @@ class RenderCompareCorrector:
         return (view.parts[i].part_id, view.parts[i].color, pose.yaw)
 
     def _best(
-        self,
-        view: StepView,
-        i: int,
-        current: Pose,
-        shape: Assembly,
-        manual: np.ndarray,
-        rest_err: np.ndarray,
-        rest_depth: np.ndarray,
+        self, view: StepView, i: int, current: Pose, shape: Assembly, frame: _Frame
     ) -> Pose | None:
         """The alternative that beats the current pose by the margin, else None.
 
@@ -135,22 +136,26 @@ class RenderCompareCorrector:
         if not len(cands):
             return None
         rough = np.full(len(cands), np.inf, np.float32)
-        table = np.concatenate([manual.reshape(-1, 3), rest_err.reshape(-1, 1)], axis=1)
         for yaw in part.distinct_yaws:
             sel = np.flatnonzero(cands[:, 3] == yaw)
             if len(sel):
-                rough[sel] = self._rough(
-                    view, (part_id, color, yaw), cands[sel], table, rest_err.shape
-                )
+                rough[sel] = self._rough(view, (part_id, color, yaw), cands[sel], frame)
         order = np.argsort(rough, kind="stable")[: cfg.finalists]
+        deltas: dict[tuple, float] = {}  # poses that paste the same pixels score the same
+
+        def delta(pose: Pose) -> tuple[float, Placed]:
+            placed = self.sprites.place(cam, (part_id, color, pose.yaw), pose)
+            at = (id(placed.sprite), placed.top, placed.left, placed.depth_shift)
+            if at not in deltas:
+                deltas[at] = _delta(placed, frame, cfg.depth_tol)
+            return deltas[at], placed
+
         scored = []
         for idx in order:
             pose = Pose.from_half(*(int(v) for v in cands[idx]))
-            placed = self.sprites.place(cam, (part_id, color, pose.yaw), pose)
-            scored.append((_delta(placed, manual, rest_err, rest_depth, cfg.depth_tol), pose))
-        placed = self.sprites.place(cam, (part_id, color, current.yaw), current)
-        here = _delta(placed, manual, rest_err, rest_depth, cfg.depth_tol)
-        need = cfg.margin * cfg.margin_unit * max(int(placed.sprite.mask.sum()), 1)
+            scored.append((delta(pose)[0], pose))
+        here, placed = delta(current)
+        need = cfg.margin * cfg.margin_unit * max(placed.sprite.size, 1)
         valid = loose = None
         for score, pose in sorted(scored, key=lambda s: (s[0], s[1])):
             if score > here - need or (valid is not None and loose is not None):
@@ -185,39 +190,69 @@ class RenderCompareCorrector:
         for y in sorted(levels):
             for yaw in yaws:
                 rows.append(np.column_stack([gx, np.full(gx.size, y), gz, np.full(gx.size, yaw)]))
-        poses = np.unique(np.concatenate(rows).astype(np.int32), axis=0)
+        poses = _unique_rows(np.concatenate(rows).astype(np.int64))
         return poses[poses[:, 1] >= 0]
 
     def _rough(
-        self,
-        view: StepView,
-        key: tuple[str, int, int],
-        rows: np.ndarray,
-        table: np.ndarray,
-        size: tuple[int, int],
+        self, view: StepView, key: tuple[str, int, int], rows: np.ndarray, frame: _Frame
     ) -> np.ndarray:
         """Cheap dE of many candidates of one yaw: a pixel subsample, occlusion ignored.
 
-        ``table`` holds, per pixel (row-major), the manual's RGB and the rest's error."""
+        Candidates that land on the same pixel offset are scored once."""
         sprite = self.sprites.get(view.camera, key)
-        ys, xs = np.nonzero(sprite.mask)
-        if not len(ys):
+        if not sprite.size:
             return np.zeros(len(rows), np.float32)
-        step = max(1, len(ys) // self.config.sample_points)
-        ys, xs = ys[::step], xs[::step]
+        step = max(1, sprite.size // self.config.sample_points)
+        ys, xs = (v[::step] for v in sprite.pixels)
         colors = sprite.color[ys, xs]  # (P, 3)
         px, _ = self.sprites.project(rows[:, :3] * np.array([10.0, 8.0, 10.0]))
         tops = np.rint(px[:, 1] - sprite.origin[1]).astype(np.int64)
         lefts = np.rint(px[:, 0] - sprite.origin[0]).astype(np.int64)
-        h, w = size
-        rr = tops[:, None] + ys[None, :]
-        cc = lefts[:, None] + xs[None, :]
-        inside = (rr >= 0) & (rr < h) & (cc >= 0) & (cc < w)
-        flat = np.clip(rr, 0, h - 1) * w + np.clip(cc, 0, w - 1)
-        got = table[flat]  # (N, P, 4)
-        own = np.sum((colors[None, :, :] - got[..., :3]) ** 2, axis=-1)
-        gain = np.where(inside, own - got[..., 3], BIG)
-        return gain.sum(axis=1) * step
+        h, w = frame.depth.shape
+        offsets, back = np.unique((tops << 32) + (lefts + (1 << 31)), return_inverse=True)
+        tops, lefts = offsets >> 32, (offsets & 0xFFFFFFFF) - (1 << 31)
+        # offsets whose whole sample lies in the image need no clipping (most of them)
+        whole = (
+            (tops + ys.min() >= 0)
+            & (tops + ys.max() < h)
+            & (lefts + xs.min() >= 0)
+            & (lefts + xs.max() < w)
+        )
+        sums = np.empty(len(offsets), np.float32)
+        for lo in range(0, len(offsets), CHUNK):
+            part = np.s_[lo : lo + CHUNK]
+            t, lf, wh = tops[part], lefts[part], whole[part]
+            if wh.all():
+                sums[part] = frame.gains((t * w + lf)[:, None] + (ys * w + xs)[None, :], colors)
+                continue
+            rr = t[:, None] + ys[None, :]
+            cc = lf[:, None] + xs[None, :]
+            inside = (rr >= 0) & (rr < h) & (cc >= 0) & (cc < w)
+            gain = frame.gains(np.clip(rr, 0, h - 1) * w + np.clip(cc, 0, w - 1), colors, False)
+            sums[part] = np.where(inside, gain, BIG).sum(axis=1)
+        return (sums * step)[back.ravel()]
+
+
+def _unique_rows(rows: np.ndarray) -> np.ndarray:
+    """``np.unique(rows, axis=0)`` of int (hx, y, hz, yaw) rows, as int32 and in the same
+    (lexicographic) order, by packing each row into one int64: 20 bits a coordinate, 2 for
+    the yaw."""
+    lo = int(rows[:, :3].min(initial=0))
+    span = int(rows[:, :3].max(initial=0)) - lo
+    if span >= 1 << BITS or not np.all((rows[:, 3] >= 0) & (rows[:, 3] < 4)):
+        return np.unique(rows.astype(np.int32), axis=0)
+    c = rows[:, :3] - lo
+    keys = np.unique((((c[:, 0] << BITS | c[:, 1]) << BITS | c[:, 2]) << 2) | rows[:, 3])
+    mask = (1 << BITS) - 1
+    out = np.column_stack(
+        [
+            (keys >> (2 * BITS + 2)) + lo,
+            (keys >> (BITS + 2) & mask) + lo,
+            (keys >> 2 & mask) + lo,
+            keys & 3,
+        ]
+    )
+    return out.astype(np.int32)
 
 
 def _same(catalog, part_id: str, a: Pose, b: Pose) -> bool:
@@ -243,6 +278,61 @@ def _visible(placed: Placed, spr, depth: np.ndarray, tol: float) -> np.ndarray:
     return s.mask[spr] & ((depth == 0) | (d < depth + tol))
 
 
+class _Frame:
+    """The images one step is scored against: the manual, and the render of the rest.
+
+    The rest starts as the render of the predicted shape before the step; ``rest`` pastes
+    the step's other parts into it for the time one part is scored and then restores it,
+    touching only the pixels the pasted parts can cover. ``error`` holds per pixel the rest's
+    squared error to the manual, ``depth`` the rest's eye depth (0: nothing there). The
+    manual is also kept as one flat array per channel, for fast gathers."""
+
+    def __init__(self, manual: np.ndarray, color: np.ndarray, depth: np.ndarray) -> None:
+        self.manual = manual
+        self.color = color
+        self.depth = depth
+        self.error = _error(color, manual)
+        self.planes = [np.ascontiguousarray(manual[..., c]).ravel() for c in range(3)]
+
+    def gains(self, at: np.ndarray, colors: np.ndarray, less_rest: bool = True) -> np.ndarray:
+        """Squared error of `colors` (P, 3) at flat pixels `at` (N, P), less the rest's error
+        there (summed over P when `less_rest`, else per pixel)."""
+        d = self.planes[0][at] - colors[:, 0]
+        own = d * d
+        for c in (1, 2):
+            d = self.planes[c][at] - colors[:, c]
+            d *= d
+            own += d
+        own -= self.error.reshape(-1)[at]
+        return own.sum(axis=1) if less_rest else own
+
+    @contextmanager
+    def rest(self, placed: list[Placed], tol: float) -> Iterator[None]:
+        """Within the block, the rest includes the `placed` sprites (pasted in order)."""
+        wins = [w for w in (_window(p, self.depth.shape) for p in placed) if w is not None]
+        if not wins:
+            yield
+            return
+        r0 = min(w[0][0].start for w in wins)
+        r1 = max(w[0][0].stop for w in wins)
+        c0 = min(w[0][1].start for w in wins)
+        c1 = max(w[0][1].stop for w in wins)
+        box = np.s_[r0:r1, c0:c1]
+        saved = self.color[box].copy(), self.depth[box].copy(), self.error[box].copy()
+        try:
+            for p in placed:
+                _paste(self.color, self.depth, p, tol)
+            self.error[box] = _error(self.color[box], self.manual[box])
+            yield
+        finally:
+            self.color[box], self.depth[box], self.error[box] = saved
+
+
+def _error(color: np.ndarray, manual: np.ndarray) -> np.ndarray:
+    """Squared RGB error per pixel."""
+    return np.sum((color - manual) ** 2, axis=-1)
+
+
 def _paste(color: np.ndarray, depth: np.ndarray, placed: Placed, tol: float) -> None:
     """Draw a sprite into a colour/depth pair with the depth test (in place)."""
     win = _window(placed, depth.shape)
@@ -254,17 +344,28 @@ def _paste(color: np.ndarray, depth: np.ndarray, placed: Placed, tol: float) -> 
     depth[img][vis] = (placed.sprite.depth[spr] + np.float32(placed.depth_shift))[vis]
 
 
-def _delta(
-    placed: Placed, manual: np.ndarray, rest_err: np.ndarray, rest_depth: np.ndarray, tol: float
-) -> float:
-    """Exact dE of one pasted sprite (module docstring); pixels off the image cost BIG."""
+def _delta(placed: Placed, frame: _Frame, tol: float) -> float:
+    """Exact dE of one pasted sprite (module docstring); pixels off the image cost BIG.
+
+    A sprite wholly in the image is scored on its own pixels (gathered); one cut by the
+    image's border on its clipped box. Both sum the same pixels in the same order."""
     s = placed.sprite
-    total = float(s.mask.sum())
-    win = _window(placed, rest_depth.shape)
+    total = float(s.size)
+    (h, w), (hi, wi) = s.mask.shape, frame.depth.shape
+    if placed.top >= 0 and placed.left >= 0 and placed.top + h <= hi and placed.left + w <= wi:
+        ys, xs = s.pixels
+        at = (ys + placed.top) * wi + (xs + placed.left)
+        behind = frame.depth.reshape(-1)[at]
+        d = s.pixel_depth + np.float32(placed.depth_shift)
+        vis = (behind == 0) | (d < behind + tol)
+        at = at[vis]
+        own = np.sum((s.pixel_color[vis] - frame.manual.reshape(-1, 3)[at]) ** 2, axis=-1)
+        return float(own.sum() - frame.error.reshape(-1)[at].sum())
+    win = _window(placed, frame.depth.shape)
     if win is None:
         return total * float(BIG)
     img, spr = win
-    vis = _visible(placed, spr, rest_depth[img], tol)
+    vis = _visible(placed, spr, frame.depth[img], tol)
     inside = float(s.mask[spr].sum())
-    own = np.sum((s.color[spr][vis] - manual[img][vis]) ** 2, axis=-1)
-    return float(own.sum() - rest_err[img][vis].sum()) + (total - inside) * float(BIG)
+    own = np.sum((s.color[spr][vis] - frame.manual[img][vis]) ** 2, axis=-1)
+    return float(own.sum() - frame.error[img][vis].sum()) + (total - inside) * float(BIG)

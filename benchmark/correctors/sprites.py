@@ -27,13 +27,18 @@ SpriteKey = tuple[str, int, int]  # (part id, LDraw colour, yaw)
 @dataclass(frozen=True)
 class Sprite:
     """One part drawn alone: mask, shaded colour (0..255 float) and eye depth (LDU) of its
-    pixels, and where its origin projects, in the patch's own pixel coordinates."""
+    pixels, and where its origin projects, in the patch's own pixel coordinates; ``pixels``
+    (rows, cols of the mask, row-major) and ``size`` (their count) are kept for scoring."""
 
     mask: np.ndarray
     color: np.ndarray
     depth: np.ndarray
     origin: tuple[float, float]  # (col, row)
     origin_depth: float
+    pixels: tuple[np.ndarray, np.ndarray]
+    size: int
+    pixel_color: np.ndarray  # (size, 3)
+    pixel_depth: np.ndarray  # (size,)
 
 
 @dataclass(frozen=True)
@@ -74,18 +79,23 @@ class SpriteCache:
         self.catalog = catalog
         self._camera: Camera | None = None
         self._sprites: dict[SpriteKey, Sprite] = {}
+        self._aliases: dict[SpriteKey, Sprite] = {}  # any key -> its canonical key's sprite
         self.project: Projector | None = None
 
     def get(self, camera: Camera, key: SpriteKey) -> Sprite:
         """The sprite of (part id, colour, yaw) seen through `camera`."""
-        self.prefetch(camera, [key])
-        return self._sprites[self._canonical(key)]
+        if camera is not self._camera and camera != self._camera:
+            self._reset(camera)
+        sprite = self._aliases.get(key)
+        if sprite is None:
+            self.prefetch(camera, [key])
+            sprite = self._aliases[key] = self._sprites[self._canonical(key)]
+        return sprite
 
     def prefetch(self, camera: Camera, keys: list[SpriteKey]) -> None:
         """Render every missing sprite among `keys`, packed into as few renders as possible."""
         if camera != self._camera:
-            self._camera, self._sprites = camera, {}
-            self.project = Projector.of(camera)
+            self._reset(camera)
         missing = sorted({self._canonical(k) for k in keys} - set(self._sprites))
         if missing:
             self._render(camera, missing)
@@ -101,6 +111,10 @@ class SpriteCache:
             int(round(col - sprite.origin[0])),
             depth - sprite.origin_depth,
         )
+
+    def _reset(self, camera: Camera) -> None:
+        self._camera, self._sprites, self._aliases = camera, {}, {}
+        self.project = Projector.of(camera)
 
     def _canonical(self, key: SpriteKey) -> SpriteKey:
         """Yaws that give the same geometry share one sprite."""
@@ -167,12 +181,19 @@ class SpriteCache:
                 col, row = float(px[0, 0]), float(px[0, 1])
                 sl = np.s_[top : top + h, left : left + w]
                 mask = res.masks[sl] == j
+                ys, xs = np.nonzero(mask)
+                color = res.color[sl].astype(np.float32)
+                depth_px = np.where(mask, res.depth[sl], 0.0).astype(np.float32)
                 self._sprites[key] = Sprite(
                     mask=mask,
-                    color=res.color[sl].astype(np.float32),
-                    depth=np.where(mask, res.depth[sl], 0.0).astype(np.float32),
+                    color=color,
+                    depth=depth_px,
                     origin=(col - left, row - top),
                     origin_depth=float(depth[0]),
+                    pixels=(ys, xs),
+                    size=len(ys),
+                    pixel_color=color[ys, xs],
+                    pixel_depth=depth_px[ys, xs],
                 )
 
 

@@ -4,6 +4,8 @@ render-compare behave as documented."""
 from __future__ import annotations
 
 import importlib.metadata
+import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -12,10 +14,14 @@ from test_protocol import TINY, run
 from benchmark import registry
 from benchmark.correctors.base import CorrectorEnv, StepView, ViewPart
 from benchmark.correctors.random_ import RandomCorrector
+from benchmark.correctors.render_compare import RenderCompareCorrector
 from benchmark.errors import BenchError
 from benchmark.protocol import generated_manuals
-from legoeca.assembly import Assembly, Pose
+from legoeca.assembly import Assembly, Placement, Pose
+from legoeca.camera import Camera
 from legoeca.parts import default_catalog
+from legoeca.render.renderer import Renderer
+from legoeca.scene import scene_items
 
 
 class Plugin:
@@ -98,3 +104,49 @@ def test_render_compare_fixes_and_keeps():
         != df[["cor_x", "cor_y", "cor_z", "cor_yaw"]].to_numpy()
     ).any(axis=1)
     assert (df.loc[~moved, "pred_status"] == "correct").all()
+
+
+PINNED = Path(__file__).parent / "data" / "render_compare_pinned.json"
+
+
+def _pose(v):
+    return None if v is None else Pose.from_half(*v)
+
+
+def pinned_views(renderer, catalog) -> list[tuple[StepView, list]]:
+    """The pinned StepViews, rebuilt the way the protocol builds them, with their decisions.
+
+    Each record (written by ``perf/perf_render_compare.py --capture``) holds a real run's view:
+    the camera, the true placements the clean manual image shows, the predicted shape and the
+    default assembler's poses, and the decisions the original render-compare made on the views
+    in this order (the sprite cache carries over from view to view, as in a run)."""
+    out = []
+    for rec in json.loads(PINNED.read_text()):
+        cam = Camera.from_dict(rec["camera"])
+        truth = [Placement.from_dict(d) for d in rec["truth"]]
+        image = renderer.render(scene_items(truth, catalog), cam).color
+        shape = Assembly(catalog)
+        for part_id, color, pose in rec["shape"]:
+            shape.add(Placement(part_id, _pose(pose), color), check=False)
+        parts = tuple(ViewPart(pid, color, _pose(pose)) for pid, color, pose in rec["parts"])
+        view = StepView(rec["manual"], rec["step"], image, cam, shape, parts, rec["seed"])
+        out.append((view, [(s, _pose(p)) for s, p in rec["decisions"]]))
+    return out
+
+
+def test_render_compare_decisions_are_pinned():
+    """Speed-ups of render-compare are exact: the same views give the same decisions."""
+    catalog = default_catalog()
+    with Renderer(512, 512) as renderer:
+        views = pinned_views(renderer, catalog)
+        corrector = RenderCompareCorrector(CorrectorEnv(renderer, catalog, 512))
+        got = [corrector.correct(view) for view, _ in views]
+    want = [decisions for _, decisions in views]
+    assert got == want
+    # the pinned steps exercise both answers: parts kept and parts moved
+    pairs = [
+        (part.pose, pose)
+        for view, decisions in views
+        for part, (_, pose) in zip(view.parts, decisions, strict=True)
+    ]
+    assert any(a == b for a, b in pairs) and any(a != b for a, b in pairs)

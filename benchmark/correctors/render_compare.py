@@ -329,8 +329,14 @@ class _Frame:
 
 
 def _error(color: np.ndarray, manual: np.ndarray) -> np.ndarray:
-    """Squared RGB error per pixel."""
-    return np.sum((color - manual) ** 2, axis=-1)
+    """Squared RGB error per pixel, summed over the channels in order (as ``np.sum`` does)."""
+    d = color[..., 0] - manual[..., 0]
+    out = d * d
+    for c in (1, 2):
+        d = color[..., c] - manual[..., c]
+        d *= d
+        out += d
+    return out
 
 
 def _paste(color: np.ndarray, depth: np.ndarray, placed: Placed, tol: float) -> None:
@@ -359,7 +365,7 @@ def _delta(placed: Placed, frame: _Frame, tol: float) -> float:
         d = s.pixel_depth + np.float32(placed.depth_shift)
         vis = (behind == 0) | (d < behind + tol)
         at = at[vis]
-        own = np.sum((s.pixel_color[vis] - frame.manual.reshape(-1, 3)[at]) ** 2, axis=-1)
+        own = _error(s.pixel_color[vis], frame.manual.reshape(-1, 3)[at])
         return float(own.sum() - frame.error.reshape(-1)[at].sum())
     win = _window(placed, frame.depth.shape)
     if win is None:

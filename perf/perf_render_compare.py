@@ -96,7 +96,7 @@ def main() -> None:
     parser.add_argument("--max-steps", type=int, default=None, help="cut manuals to this length")
     parser.add_argument("--image-size", type=int, default=512)
     parser.add_argument("--view", default="clean", choices=("clean", "noisy"))
-    parser.add_argument("--rounds", type=int, default=2, help="interleaved timing rounds")
+    parser.add_argument("--rounds", type=int, default=1, help="interleaved timing rounds")
     parser.add_argument("--against", default=None, help="checkout of the code to compare with")
     parser.add_argument("--profile", action="store_true")
     parser.add_argument("--capture", default=None, help="write the clean views and decisions here")

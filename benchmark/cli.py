@@ -1,6 +1,6 @@
 """`legoeca-bench …`: score a corrector on setwise sequential assembly (run, list, score).
 
-Each command is a thin wrapper over :mod:`benchmark.protocol`, :mod:`benchmark.metrics` and
+Each command is a thin wrapper over :mod:`benchmark.runner`, :mod:`benchmark.metrics` and
 :mod:`benchmark.report`. User mistakes print one line ``Error: …`` and exit with status 2.
 """
 
@@ -10,8 +10,12 @@ from pathlib import Path
 
 import click
 
+from benchmark.config import DEFAULT_NOISE
 from benchmark.errors import BenchError
-from legoeca.clitools import OneLineErrors, user_errors
+from legoeca.clitools import MANUALS, SEED, WORKERS, OneLineErrors, user_errors
+from legoeca.manual import MAX_STEPS
+
+MAX_POINTS_PER_PART = 100_000  # ten times the default; more only costs memory
 
 
 @click.group(cls=OneLineErrors, context_settings={"help_option_names": ["-h", "--help"]})
@@ -46,26 +50,26 @@ def list_cmd() -> None:
 @click.option(
     "--manuals",
     "n_manuals",
-    type=click.IntRange(1),
+    type=MANUALS,
     default=None,
     help="Generate N test manuals on the fly (default 150 without --data).",
 )
 @click.option(
     "--seed",
-    type=click.IntRange(0),
+    type=SEED,
     default=0,
     show_default=True,
     help="Run seed: noise, random draws, CD sampling and the generated manuals.",
 )
 @click.option(
     "--min-steps",
-    type=click.IntRange(1),
+    type=click.IntRange(1, MAX_STEPS),
     default=None,
     help="Generated manuals: at least this many steps (default: the generator's).",
 )
 @click.option(
     "--max-steps",
-    type=click.IntRange(1),
+    type=click.IntRange(1, MAX_STEPS),
     default=None,
     help="Generated manuals: at most this many steps (default: the generator's).",
 )
@@ -73,13 +77,13 @@ def list_cmd() -> None:
     "--assembler",
     default="default",
     show_default=True,
-    help="Assembler: `default` or module:attr (a factory taking renderer=).",
+    help="Assembler: `default`, module:attr or an entry point (factory(env), as in generate).",
 )
 @click.option(
     "--noise",
-    default="gaussian",
+    default=DEFAULT_NOISE,
     show_default=True,
-    help="Noise of the assembler's manual image, e.g. gaussian:sigma=10-80.",
+    help="Noise of the assembler's manual image (calibrated default), e.g. gaussian:sigma=10-80.",
 )
 @click.option(
     "--corrector-view",
@@ -96,14 +100,14 @@ def list_cmd() -> None:
 )
 @click.option(
     "--workers",
-    type=click.IntRange(1),
+    type=WORKERS,
     default=1,
     show_default=True,
     help="Parallel processes (results do not depend on it).",
 )
 @click.option(
     "--points-per-part",
-    type=click.IntRange(1),
+    type=click.IntRange(1, MAX_POINTS_PER_PART),
     default=10_000,
     show_default=True,
     help="Surface points per part for the Chamfer distance.",
@@ -121,6 +125,19 @@ def list_cmd() -> None:
     default=4,
     show_default=True,
     help="How many figure-9-style step pictures to draw.",
+)
+@click.option(
+    "--isolation",
+    type=click.Choice(["sandbox", "in-process"]),
+    default="sandbox",
+    show_default=True,
+    help="Where the corrector runs: a sealed process (docs/SEAL.md), or here (debugging only).",
+)
+@click.option(
+    "--checkpoint",
+    type=click.Path(dir_okay=False, path_type=Path),
+    default=None,
+    help="Trained model of a learned corrector (scanet: RUN/best.pt).",
 )
 @click.option(
     "--progress/--no-progress", default=True, show_default=True, help="Show a progress bar."
@@ -143,14 +160,20 @@ def run(
     points_per_part: int,
     image_size: int,
     pictures: int,
+    isolation: str,
+    checkpoint: Path | None,
     progress: bool,
 ) -> None:
     """Run corrector MODEL (a name from `list`, or module:attr) on the test manuals."""
-    from benchmark.protocol import BenchConfig, dataset_manuals, generated_manuals, run_benchmark
-    from benchmark.registry import find_corrector
+    from benchmark.config import BenchConfig
+    from benchmark.registry import ASSEMBLERS, CORRECTORS
+    from benchmark.runner import run_benchmark
+    from benchmark.sources import dataset_manuals, generated_manuals
     from legoeca.manual import ManualConfig
+    from legoeca.plugins import find
 
-    find_corrector(model)  # an unknown name fails here, before any work
+    find(CORRECTORS, model)  # an unknown name fails here, before any work
+    find(ASSEMBLERS, assembler)
     if data is not None and n_manuals is not None:
         raise BenchError("give either --data DIR or --manuals N, not both")
     config = BenchConfig(
@@ -162,6 +185,8 @@ def run(
         points_per_part=points_per_part,
         seed=seed,
         workers=workers,
+        isolation=isolation,
+        corrector_options={} if checkpoint is None else {"checkpoint": str(checkpoint)},
     )
     if data is not None:
         if min_steps is not None or max_steps is not None:
@@ -169,6 +194,8 @@ def run(
         manuals = dataset_manuals(str(data), split, limit)
         source = {"data": str(data), "split": split, "limit": limit}
     else:
+        if limit is not None:
+            raise BenchError("--limit applies to --data only (use --manuals N)")
         n = 150 if n_manuals is None else n_manuals
         base = ManualConfig()
         lo = base.min_steps if min_steps is None else min_steps
@@ -184,8 +211,66 @@ def run(
             "manual_config": {"min_steps": lo, "max_steps": hi},
         }
     out = out if out is not None else Path("bench-out") / model.replace(":", "_")
-    results = run_benchmark(manuals, config, progress=progress)
+    out.mkdir(parents=True, exist_ok=True)
+    hidden = [p for p in (data, out) if p is not None]  # covered in the corrector's sandbox
+    results = run_benchmark(manuals, config, progress=progress, hidden_paths=hidden)
     click.echo(write_run_outputs(out, results, manuals, config, source, pictures))
+
+
+@main.command()
+@click.argument("model", type=click.Choice(["scanet"]))
+@click.option(
+    "--data",
+    type=click.Path(file_okay=False, path_type=Path),
+    required=True,
+    help="Dataset folder written by `legoeca generate` (needs train and val splits).",
+)
+@click.option(
+    "--config",
+    "config_name",
+    default="small",
+    show_default=True,
+    help="small, paper, or a JSON config file.",
+)
+@click.option(
+    "--out", type=click.Path(file_okay=False, path_type=Path), required=True, help="Run folder."
+)
+@click.option(
+    "--epochs", type=click.IntRange(1), default=None, help="Epochs in all [default: config's]."
+)
+@click.option("--seed", type=click.IntRange(0), default=0, show_default=True, help="Seed.")
+@click.option("--resume", is_flag=True, help="Continue from OUT/last.pt.")
+@click.option(
+    "--progress/--no-progress", default=True, show_default=True, help="Show a progress bar."
+)
+@user_errors
+def train(
+    model: str,
+    data: Path,
+    config_name: str,
+    out: Path,
+    epochs: int | None,
+    seed: int,
+    resume: bool,
+    progress: bool,
+) -> None:
+    """Train learned corrector MODEL (scanet) on a generated dataset; checkpoints in OUT."""
+    from benchmark.scanet.config import load_config
+    from benchmark.scanet.train import TrainOptions
+    from benchmark.scanet.train import train as run_training
+
+    config = load_config(config_name)
+    history = run_training(
+        TrainOptions(data, config, out, epochs=epochs, seed=seed, resume=resume, progress=progress)
+    )
+    if history:
+        last = history[-1]
+        click.echo(
+            f"epoch {last['epoch']}: val loss {last['val_loss']:.4f}, status acc "
+            f"{last['val_status_acc']:.3f} (majority {last['val_majority_acc']:.3f}), "
+            f"policy acc {last['val_policy_acc']:.3f} (assembler {last['val_assembler_acc']:.3f})"
+        )
+    click.echo(f"wrote {out}/last.pt, best.pt, log.csv, curves.png")
 
 
 @main.command()
@@ -228,8 +313,7 @@ def write_run_outputs(
 ) -> str:
     """Write results.json, per_part.csv, per_manual.csv, confusion.png and the step pictures
     into `out`; return the text to print (the Table 1 table and where things went)."""
-    from benchmark.metrics import METRICS_VERSION, confusion
-    from benchmark.protocol import manual_id, run_metrics, with_image_size
+    from benchmark.metrics import METRICS_VERSION, confusion, invalid_corrected_share
     from benchmark.report import (
         collect_versions,
         format_table,
@@ -238,6 +322,8 @@ def write_run_outputs(
         plot_confusion,
         write_results_json,
     )
+    from benchmark.runner import run_metrics
+    from benchmark.sources import manual_id, with_image_size
 
     out.mkdir(parents=True, exist_ok=True)
     df, metrics = run_metrics(results)
@@ -246,6 +332,8 @@ def write_run_outputs(
         **config.to_dict(),
         "source": source,
         "ground_truth_used": gt_used,
+        "corrector_isolation": sorted({r.isolation for r in results}),
+        "invalid_corrected_share": invalid_corrected_share(df),
         "manuals": len(results),
         "steps": int(df.groupby(["manual", "step"]).ngroups),
         "parts": len(df),
@@ -262,7 +350,7 @@ def write_run_outputs(
         METRICS_VERSION,
     )
     df.to_csv(out / "per_part.csv", index=False)
-    per_manual = per_manual_table(df.assign(asm_correct=df["alone_correct"]))
+    per_manual = per_manual_table(df)
     by_id = {r.manual: r for r in results}
     per_manual["asm_cd"] = [by_id[m].cd["assembler"] for m in per_manual["manual"]]
     per_manual["cor_cd"] = [by_id[m].cd["corrected"] for m in per_manual["manual"]]

@@ -32,7 +32,7 @@ import subprocess
 import sys
 import tempfile
 import warnings
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from multiprocessing.connection import Connection
 from pathlib import Path
 from typing import Any
@@ -109,6 +109,7 @@ class SandboxedCorrector:
         backend: str | None = None,
         hidden_paths: Sequence[Path | str] = (),
         *,
+        options: Mapping[str, str] | None = None,
         namespaces: bool = True,
         timeout_s: float = DEFAULT_TIMEOUT_S,
         start_timeout_s: float = DEFAULT_START_TIMEOUT_S,
@@ -136,6 +137,7 @@ class SandboxedCorrector:
             "spec": spec,
             "image_size": int(image_size),
             "backend": backend,
+            "options": {str(k): str(v) for k, v in (options or {}).items()},
             "hidden": hidden,
             "sys_path": _child_sys_path(hidden),
             "namespaces": bool(namespaces),
@@ -416,7 +418,9 @@ def _child_main(fd: int) -> None:
         conn.send_bytes(pickle.dumps((kind, payload), pickle.HIGHEST_PROTOCOL))
 
     try:
-        corrector, renderer, catalog = _build(boot["spec"], boot["image_size"], boot["backend"])
+        corrector, renderer, catalog = _build(
+            boot["spec"], boot["image_size"], boot["backend"], boot["options"]
+        )
     except Exception as exc:
         if not _is_user_error(exc):
             exc = f"corrector {boot['spec']!r} failed to build: {type(exc).__name__}: {exc}"
@@ -463,7 +467,9 @@ def _child_main(fd: int) -> None:
                     close()
 
 
-def _build(spec: str, image_size: int, backend: str | None) -> tuple[Any, Any, Any]:
+def _build(
+    spec: str, image_size: int, backend: str | None, options: dict[str, str]
+) -> tuple[Any, Any, Any]:
     """The child's catalog, renderer and corrector (the one place a corrector is built)."""
     from benchmark.correctors.base import CorrectorEnv
     from benchmark.registry import build_corrector
@@ -472,7 +478,7 @@ def _build(spec: str, image_size: int, backend: str | None) -> tuple[Any, Any, A
 
     catalog = default_catalog()
     renderer = Renderer(image_size, image_size, backend=backend)
-    env = CorrectorEnv(renderer=renderer, catalog=catalog, image_size=image_size)
+    env = CorrectorEnv(renderer=renderer, catalog=catalog, image_size=image_size, options=options)
     return build_corrector(spec, env), renderer, catalog
 
 

@@ -1,9 +1,9 @@
 """Procedural manuals ("Synthetic LEGO"): connected models built step by step, seeded.
 
 A manual is a pure function of (seed, config): same seed, same manual, bit for bit.
-Every step is valid against the shape so far (FACTS §4), and each new part is at least half
-visible from the manual's camera (and does not hide the step's other parts), so the manual
-image shows it.
+Every step is valid against the shape so far (docs/CONVENTIONS.md §4), and each new part is
+at least half visible from the manual's camera (and does not hide the step's other parts),
+so the manual image shows it.
 """
 
 from __future__ import annotations
@@ -17,6 +17,7 @@ from .assembly import Assembly, Placement, Pose
 from .camera import Camera
 from .colors import LDRAW_COLORS
 from .parts import Catalog, default_catalog
+from .seeds import manual_layout_rng
 from .visibility import view_basis, visible_shares
 
 # Relative frequency of each kind among the parts a step adds (base plates excluded).
@@ -29,6 +30,9 @@ KIND_WEIGHTS = {
     "jumper": 0.03,
     "corner": 0.02,
 }
+
+
+MAX_STEPS = 200  # a manual's steps at most (the generator's models stall well before this)
 
 
 @dataclass(frozen=True)
@@ -50,9 +54,10 @@ class ManualConfig:
     min_visible: float = 0.5  # share of a new part the manual's camera must see
 
     def __post_init__(self) -> None:
-        if not 1 <= self.min_steps <= self.max_steps:
+        if not 1 <= self.min_steps <= self.max_steps <= MAX_STEPS:
             raise ValueError(
-                f"need 1 <= min_steps <= max_steps, got {self.min_steps}, {self.max_steps}"
+                f"need 1 <= min_steps <= max_steps <= {MAX_STEPS}, "
+                f"got {self.min_steps}, {self.max_steps}"
             )
         p = np.asarray(self.parts_per_step)
         if p.ndim != 1 or len(p) == 0 or np.any(p < 0) or p.sum() <= 0:
@@ -124,7 +129,7 @@ class _Sampler:
     """Draws parts, colours and placements for one manual from one seeded generator."""
 
     def __init__(self, seed: int, config: ManualConfig, catalog: Catalog) -> None:
-        self.rng = np.random.default_rng(np.random.SeedSequence([seed, 0x1E60]))
+        self.rng = manual_layout_rng(seed)
         self.cfg = config
         self.catalog = catalog
         self.pool = [

@@ -22,10 +22,13 @@ import time
 import types
 from pathlib import Path
 
+from benchmark.config import BenchConfig
 from benchmark.correctors.base import CorrectorEnv, StepView
 from benchmark.correctors.render_compare import RenderCompareCorrector
-from benchmark.protocol import BenchConfig, generated_manuals, make_tools, run_manual
+from benchmark.setwise import run_manual
+from benchmark.sources import generated_manuals
 from legoeca.manual import ManualConfig
+from legoeca.tools import open_tools
 
 
 class Recorder:
@@ -44,14 +47,16 @@ class Recorder:
         return out
 
 
-def record(manuals: list, config: BenchConfig) -> tuple[list[tuple[StepView, list]], object]:
-    """The (view, decisions) pairs of render-compare over these manuals, and the renderer."""
-    tools = make_tools(config)
-    rec = Recorder(tools.corrector)
-    tools.corrector = rec
+def record(manuals: list, config: BenchConfig, tools) -> list[tuple[object, StepView, list]]:
+    """(manual, view, decisions) of render-compare over these manuals, in order."""
+    env = CorrectorEnv(tools.renderer, tools.catalog, config.image_size)
+    rec = Recorder(RenderCompareCorrector(env))
+    out = []
     for manual in manuals:
-        run_manual(manual, config, tools)
-    return rec.seen, tools
+        run_manual(manual, config, tools, rec)
+        out += [(manual, v, d) for v, d in rec.seen]
+        rec.seen = []
+    return out
 
 
 def load_old(folder: str):
@@ -108,14 +113,19 @@ def main() -> None:
     config = BenchConfig(
         corrector="render-compare", image_size=args.image_size, corrector_view=args.view
     )
-    seen, tools = record(manuals, config)
-    views = [v for v, _ in seen]
-    recorded = [d for _, d in seen]
+    with open_tools(config.image_size) as tools:
+        run(args, manuals, mcfg, config, tools)
+
+
+def run(args, manuals: list, mcfg: ManualConfig, config: BenchConfig, tools) -> None:
+    """Record the views, optionally write them, time the corrector(s) and profile."""
+    seen = record(manuals, config, tools)
+    views = [v for _, v, _ in seen]
+    recorded = [d for _, _, d in seen]
     steps = len(views) / len(manuals)
     print(f"{len(manuals)} manuals, {len(views)} steps ({steps:.1f} per manual)")
     if args.capture:
-        by_id = {str(m.seed): m for m in manuals}
-        recs = [view_record(v, d, by_id[v.manual]) for v, d in seen]
+        recs = [view_record(v, d, m) for m, v, d in seen]
         Path(args.capture).write_text(json.dumps(recs, indent=None) + "\n")
         print(f"wrote {len(recs)} views to {args.capture}")
     env = CorrectorEnv(tools.renderer, tools.catalog, config.image_size)
@@ -147,7 +157,6 @@ def main() -> None:
             corrector.correct(v)
         prof.disable()
         pstats.Stats(prof).sort_stats("tottime").print_stats(25)
-    tools.close()
 
 
 if __name__ == "__main__":

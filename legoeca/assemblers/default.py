@@ -11,6 +11,7 @@ candidate exists the best-scoring pose is returned anyway.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -19,9 +20,9 @@ from ..assembly import Assembly, Placement, Pose
 from ..camera import Camera
 from ..parts import Part
 from .base import StepInput
-from .evidence import Evidence, level_index
+from .evidence import Before, Evidence, level_index
 from .lifting import connection_candidates, ground_candidates
-from .scoring import Footprint, footprint, score_points
+from .scoring import Footprint, footprint, pad, score_points
 from .templates import HALF_UNITS_LDU, Projection, Template, render_template
 
 
@@ -51,8 +52,10 @@ class _Step:
     step: StepInput
     ev: Evidence
     proj: Projection
-    maps: dict[int, np.ndarray]  # LDraw colour -> evidence (levels, h * w) in -1..1
-    lines: np.ndarray  # (1, h * w) line evidence in -1..1
+    maps: dict[int, np.ndarray]  # LDraw colour -> evidence (levels, padded h * w) in -1..1
+    partial: frozenset[int]  # colours whose maps hold only the levels their parts' points read
+    lines: np.ndarray | None  # (1, padded h * w) line evidence in -1..1 (if edge_weight)
+    depth: np.ndarray  # (h + 2, w + 2) eye distance of the shape before, padded with 0
 
 
 class DefaultAssembler:
@@ -69,6 +72,7 @@ class DefaultAssembler:
         self._renderer = renderer
         self._owns_renderer = False
         self._templates: dict[tuple, Template] = {}
+        self._last_before: tuple | None = None
 
     # -- lifetime -------------------------------------------------------------------------------
     def close(self) -> None:
@@ -101,28 +105,44 @@ class DefaultAssembler:
         work_cam = replace(
             cam, width=max(1, round(cam.width * scale)), height=max(1, round(cam.height * scale))
         )
-        before = self._render_before(step.shape, cam)
         ev = Evidence.build(
             step.image,
-            before.color,
-            before.depth,
-            (work_cam.width, work_cam.height),
+            self._before(step.shape, cam, (work_cam.width, work_cam.height)),
             cfg.blur,
             cfg.tau_color,
             cfg.tau_change,
-            cfg.edge_sigma,
+            cfg.edge_sigma if cfg.edge_weight else None,
             cfg.tau_edge,
             round(cfg.roi_margin * work_cam.width / 512),
         )
-        maps = {c: ev.score_maps(c) for c in sorted({p.color for p in step.parts})}
-        return _Step(step, ev, Projection.of(work_cam), maps, ev.edges.reshape(1, -1))
+        colors = sorted({p.color for p in step.parts})
+        # on an empty shape the ground search reads every level; otherwise only the levels
+        # of the step's templates are read (the ground fallback completes a map if needed)
+        partial = frozenset(colors if len(step.shape) else ())
+        maps = {
+            c: ev.score_maps(c, self._levels(step, c) if c in partial else None) for c in colors
+        }
+        lines = None if ev.edges is None else pad(ev.edges[None], -1.0)
+        depth = pad(ev.depth, 0.0).reshape(ev.depth.shape[0] + 2, -1)
+        return _Step(step, ev, Projection.of(work_cam), maps, partial, lines, depth)
+
+    def _levels(self, step: StepInput, color: int) -> list[int]:
+        """The evidence levels the templates of the step's parts of this colour read."""
+        used: set[int] = set()
+        for pid in {p.part_id for p in step.parts if p.color == color}:
+            part = step.shape.catalog[pid]
+            for yaw in part.distinct_yaws:
+                used.update(np.unique(self._template(part, yaw, step.camera)[1]).tolist())
+        return sorted(used)
 
     def _greedy(self, ctx: _Step) -> tuple[list[np.ndarray], list[bool]]:
         """Place parts one at a time, the best-scoring part type first; a placed part's pixels
         stop counting for later parts of its colour."""
         parts = ctx.step.parts
-        maps = {c: m.copy() for c, m in ctx.maps.items()}
-        depth = ctx.ev.depth.copy()
+        maps = dict(ctx.maps)  # a colour's table is copied before a placed part changes it
+        copied: set[int] = set()
+        hits: dict[int, list[np.ndarray]] = {c: [] for c in maps}
+        depth = ctx.depth.copy()
         shape = ctx.step.shape.copy()
         rows: list[np.ndarray | None] = [None] * len(parts)
         valid = [False] * len(parts)
@@ -131,7 +151,7 @@ class DefaultAssembler:
             groups = sorted({(parts[i].part_id, parts[i].color) for i in remaining})
             best = None
             for pid, col in groups:
-                cands = self._candidates(ctx, shape, pid, maps[col], depth)
+                cands = self._candidates(ctx, shape, pid, maps[col], depth, col, hits[col])
                 row, ok, score = self._first_valid(shape, pid, cands)
                 if best is None or (ok, score) > (best[1], best[2]):
                     best = (row, ok, score, pid, col)
@@ -140,7 +160,11 @@ class DefaultAssembler:
             rows[i], valid[i] = row, ok
             remaining.remove(i)
             fp = self._footprint(ctx, pid, row, maps[col], depth)
-            _explain(maps[col], fp, depth)
+            later = any(parts[j].color == col for j in remaining)
+            if later and col not in copied:
+                maps[col] = maps[col].copy()
+                copied.add(col)
+            hits[col].append(_explain(maps[col] if later else None, fp, depth))
             shape.add(Placement(pid, _pose(row), col), check=False)
         return [r for r in rows if r is not None], valid
 
@@ -159,7 +183,7 @@ class DefaultAssembler:
                     if j != i
                 ]
                 shape = ctx.step.shape.copy()
-                depth = ctx.ev.depth.copy()
+                depth = ctx.depth.copy()
                 for o in others:
                     shape.add(o, check=False)
                     fp = self._footprint(
@@ -170,9 +194,8 @@ class DefaultAssembler:
                         depth,
                     )
                     _explain(None, fp, depth)
-                cands = self._candidates(
-                    ctx, shape, parts[i].part_id, ctx.maps[parts[i].color], depth
-                )
+                col = parts[i].color
+                cands = self._candidates(ctx, shape, parts[i].part_id, ctx.maps[col], depth, col)
                 for row in self._valid_rows(shape, parts[i].part_id, cands, cfg.refine_top):
                     if np.array_equal(row, rows[i]):
                         continue
@@ -188,7 +211,7 @@ class DefaultAssembler:
         """Evidence summed over the pixels the step's parts cover, each pixel counted once for
         the part nearest the eye there (the way the image shows them)."""
         fps = [
-            self._footprint(ctx, sp.part_id, row, ctx.maps[sp.color], ctx.ev.depth)
+            self._footprint(ctx, sp.part_id, row, ctx.maps[sp.color], ctx.depth)
             for sp, row in zip(ctx.step.parts, rows, strict=True)
         ]
         flat = np.concatenate([fp.pixels for fp in fps])
@@ -227,15 +250,23 @@ class DefaultAssembler:
             self._owns_renderer = True
         return self._renderer
 
-    def _render_before(self, shape: Assembly, cam: Camera):
-        """Colour and depth of the shape before, at the renderer's size."""
+    def _before(self, shape: Assembly, cam: Camera, size: tuple[int, int]) -> Before:
+        """The render of the shape before at the working size: drawn once for the noisy
+        copies of a step (the last shape seen is kept, keyed on its placements and camera)."""
+        key = (tuple(shape.placements), cam, size)
+        hit = self._last_before
+        if hit is not None and hit[0] == key and hit[1] is shape.catalog:
+            return hit[2]
         from ..scene import scene_items
 
         r = self._renderer_for(cam)
         rcam = replace(cam, width=r.width, height=r.height)
-        return r.render(
+        res = r.render(
             scene_items(shape.placements, shape.catalog), rcam, color=True, masks=False, depth=True
         )
+        before = Before.of(res.color, res.depth, size)
+        self._last_before = (key, shape.catalog, before)
+        return before
 
     def _template(self, part: Part, yaw: int, cam: Camera) -> tuple[Template, np.ndarray]:
         """The part's template for this view direction (drawn once, then cached) and the
@@ -255,9 +286,17 @@ class DefaultAssembler:
         return footprint(t.points, levels, row, table, depth, ctx.proj, self.config.depth_tol)
 
     def _candidates(
-        self, ctx: _Step, shape: Assembly, part_id: str, evidence: np.ndarray, depth: np.ndarray
+        self,
+        ctx: _Step,
+        shape: Assembly,
+        part_id: str,
+        evidence: np.ndarray,
+        depth: np.ndarray,
+        color: int,
+        hits: Sequence[np.ndarray] = (),
     ) -> tuple[np.ndarray, np.ndarray]:
-        """Candidate pose rows of one part on `shape`, best first, and their scores."""
+        """Candidate pose rows of one part on `shape`, best first, and their scores.
+        `evidence` is the map of the part's `color`, which placed parts' `hits` turned neutral."""
         cfg = self.config
         part = shape.catalog[part_id]
         yaws = part.distinct_yaws
@@ -266,9 +305,14 @@ class DefaultAssembler:
         else:
             poses, votes = np.zeros((0, 4), np.int32), np.zeros(0, np.int64)
         if not len(poses):
+            full = evidence
+            if color in ctx.partial:  # every level, as the hits left it
+                full = ctx.ev.score_maps(color)
+                for hit in hits:
+                    full[:, hit] = np.minimum(full[:, hit], 0.0)
             poses, votes = ground_candidates(
                 ctx.proj,
-                evidence.max(axis=0).reshape(ctx.ev.depth.shape),
+                full.max(axis=0).reshape(ctx.depth.shape)[1:-1, 1:-1],
                 part,
                 yaws,
                 cfg.ground_radius,
@@ -325,12 +369,14 @@ def _pose(row: np.ndarray) -> Pose:
     return Pose.from_half(int(row[0]), int(row[1]), int(row[2]), int(row[3]))
 
 
-def _explain(own: np.ndarray | None, fp: Footprint, depth: np.ndarray) -> None:
+def _explain(own: np.ndarray | None, fp: Footprint, depth: np.ndarray) -> np.ndarray:
     """A placed part explains the pixels it covers that showed its colour: they turn neutral
-    in its colour's evidence (`own`, if given); its depth joins the working depth map."""
+    in its colour's evidence (`own`, if given); its depth joins the working depth map.
+    Returns those pixels."""
+    hit = fp.pixels[fp.values > 0]
     if own is not None:
-        hit = fp.pixels[fp.values > 0]
         own[:, hit] = np.minimum(own[:, hit], 0.0)
     d = depth.ravel()
     cur = d[fp.pixels]
     d[fp.pixels] = np.where((cur == 0) | (fp.depth < cur), fp.depth, cur)
+    return hit

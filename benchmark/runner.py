@@ -21,7 +21,7 @@ from benchmark.setwise import ManualResult, run_manual
 from benchmark.sources import manual_id
 from legoeca.manual import Manual
 from legoeca.parts import default_catalog
-from legoeca.tools import open_tools
+from legoeca.tools import closing, open_renderer, open_tools
 
 RendererFactory = Callable[[int], Any]
 
@@ -49,27 +49,10 @@ def open_corrector(
             yield corrector
         return
     size = config.image_size
-    if renderer_factory is None:
-        from legoeca.render import Renderer
-
-        renderer = Renderer(size, size)
-    else:
-        renderer = renderer_factory(size)
-    try:
-        corrector = build_corrector(
-            config.corrector,
-            CorrectorEnv(renderer, default_catalog(), size, dict(config.corrector_options)),
-        )
-        try:
+    with open_renderer(size, renderer_factory=renderer_factory) as renderer:
+        env = CorrectorEnv(renderer, default_catalog(), size, dict(config.corrector_options))
+        with closing(build_corrector(config.corrector, env)) as corrector:
             yield corrector
-        finally:
-            close = getattr(corrector, "close", None)
-            if close is not None:
-                close()
-    finally:
-        close = getattr(renderer, "close", None)
-        if close is not None:
-            close()
 
 
 @contextlib.contextmanager

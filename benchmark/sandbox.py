@@ -341,7 +341,8 @@ class _PlainUnpickler(pickle.Unpickler):
 
 
 def _decode_decisions(payload: Any, name: str) -> list:
-    """(status, Pose | None) pairs from the child's plain answer."""
+    """(status, Pose) pairs from the child's plain answer (a ``None`` pose is passed on for
+    the answer check to refuse, docs/BENCHMARK.md "Answers")."""
     from legoeca.assembly import Pose
 
     if not isinstance(payload, list):
@@ -354,6 +355,8 @@ def _decode_decisions(payload: Any, name: str) -> list:
         if pose is not None:
             if not (isinstance(pose, tuple) and len(pose) == 4 and _plain_numbers(pose)):
                 raise BenchError(f"corrector {name!r}: decision {i} has a malformed pose")
+            if not 0 <= pose[3] <= 3:  # Pose() would fold it; the answer check must see it
+                raise BenchError(f"corrector {name!r}: decision {i} field yaw: {pose[3]} not 0-3")
             try:
                 pose = Pose(pose[0], pose[1], pose[2], pose[3])
             except ValueError as exc:

@@ -34,6 +34,30 @@ class Tools:
 
 
 @contextlib.contextmanager
+def closing(obj: Any) -> Iterator[Any]:
+    """Yield ``obj`` and call its ``close()`` after, if it has one (renderers, plug-ins)."""
+    try:
+        yield obj
+    finally:
+        close = getattr(obj, "close", None)
+        if close is not None:
+            close()
+
+
+def open_renderer(
+    image_size: int,
+    backend: str | None = None,
+    renderer_factory: Callable[[int], Any] | None = None,
+) -> contextlib.AbstractContextManager[Any]:
+    """A square renderer of ``image_size`` pixels (or ``renderer_factory``'s), closed after."""
+    if renderer_factory is not None:
+        return closing(renderer_factory(image_size))
+    from .render import Renderer
+
+    return closing(Renderer(image_size, image_size, backend=backend))
+
+
+@contextlib.contextmanager
 def open_tools(
     image_size: int,
     assembler: Any = "default",
@@ -42,22 +66,8 @@ def open_tools(
 ) -> Iterator[Tools]:
     """A renderer of ``image_size`` pixels and the assembler built on it (a spec, factory or
     instance, see :mod:`legoeca.plugins`); both closed after, the assembler first."""
-    if renderer_factory is None:
-        from .render import Renderer
-
-        renderer = Renderer(image_size, image_size, backend=backend)
-    else:
-        renderer = renderer_factory(image_size)
-    catalog = default_catalog()
-    try:
-        built = build(ASSEMBLERS, assembler, PluginEnv(renderer, catalog, image_size))
-        try:
+    with open_renderer(image_size, backend, renderer_factory) as renderer:
+        catalog = default_catalog()
+        env = PluginEnv(renderer, catalog, image_size)
+        with closing(build(ASSEMBLERS, assembler, env)) as built:
             yield Tools(catalog, renderer, built, image_size)
-        finally:
-            close_assembler = getattr(built, "close", None)
-            if close_assembler is not None:
-                close_assembler()
-    finally:
-        close = getattr(renderer, "close", None)
-        if close is not None:
-            close()

@@ -267,3 +267,14 @@ def test_the_environment_is_scrubbed(monkeypatch, tmp_path):
     assert "BENCH_SECRET" not in env and "LEGOECA_DATA" not in env
     assert env["PYOPENGL_PLATFORM"] == "osmesa"
     assert np.all([k in os.environ for k in env])
+
+
+def test_a_tampered_yaw_from_the_child_is_refused_not_folded():
+    """Pose() folds yaw modulo 4; an answer decoded from the child must not be folded."""
+    from benchmark.sandbox import _decode_decisions
+
+    assert _decode_decisions([("correct", (1.5, 2, 0.0, 3))], "c") == [
+        ("correct", Pose(1.5, 2, 0.0, 3))
+    ]
+    with pytest.raises(BenchError, match="decision 0 field yaw: 4"):
+        _decode_decisions([("correct", (1.5, 2, 0.0, 4))], "c")

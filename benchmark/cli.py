@@ -17,6 +17,7 @@ from legoeca.clitools import MANUALS, SEED, WORKERS, OneLineErrors, user_errors
 from legoeca.manual import MAX_STEPS
 
 MAX_POINTS_PER_PART = 100_000  # ten times the default; more only costs memory
+MAX_EPOCHS = 10_000  # SCANet's paper schedule is 100
 
 
 @click.group(cls=OneLineErrors, context_settings={"help_option_names": ["-h", "--help"]})
@@ -253,15 +254,18 @@ def run(
     "config_name",
     default="small",
     show_default=True,
-    help="small, paper, or a JSON config file.",
+    help="small, paper, tiny (a smoke test) or a JSON config file.",
 )
 @click.option(
     "--out", type=click.Path(file_okay=False, path_type=Path), required=True, help="Run folder."
 )
 @click.option(
-    "--epochs", type=click.IntRange(1), default=None, help="Epochs in all [default: config's]."
+    "--epochs",
+    type=click.IntRange(1, MAX_EPOCHS),
+    default=None,
+    help="Epochs in all [default: config's].",
 )
-@click.option("--seed", type=click.IntRange(0), default=0, show_default=True, help="Seed.")
+@click.option("--seed", type=SEED, default=0, show_default=True, help="Seed.")
 @click.option("--resume", is_flag=True, help="Continue from OUT/last.pt.")
 @click.option(
     "--progress/--no-progress", default=True, show_default=True, help="Show a progress bar."

@@ -64,6 +64,9 @@ BASE = {
         *TINY_STEPS,
     ],
     ("legoeca", "show"): ["{data}", "--out", "{tmp}/show.png"],
+    ("legoeca-bench", "train"): [
+        *("scanet", "--data", "{data}", "--config", "tiny", "--out", "{tmp}/run", "--no-progress"),
+    ],
     ("legoeca-bench", "run"): [
         "identity",
         "--out",
@@ -135,11 +138,12 @@ def test_the_discovery_finds_the_known_options():
 
 @pytest.fixture(scope="module")
 def dataset(tmp_path_factory) -> Path:
-    """A one-manual dataset for the commands that read one."""
+    """A two-manual dataset (one train, one val manual) for the commands that read one."""
     out = tmp_path_factory.mktemp("numbers-data")
     config = GenerateConfig(
-        manuals=1,
-        shard_size=1,
+        manuals=2,
+        shard_size=2,
+        splits=(0.5, 0.5, 0.0),
         assembler=ASSEMBLER,
         noise=NoiseConfig(copies_min=1, copies_max=1),
         manual=ManualConfig(min_steps=2, max_steps=2, image_size=64),

@@ -101,12 +101,13 @@ class ScanetConfig:
 
 
 def load_config(name_or_path: str) -> ScanetConfig:
-    """`small`, `paper`, or a JSON file path; a bad one is a one-line BenchError."""
+    """`small`, `paper`, `tiny` (a smoke test: trains in seconds, learns nothing), or a JSON
+    file path; a bad one is a one-line BenchError."""
     path = CONFIG_DIR / f"{name_or_path}.json"
     if not path.is_file():
         path = Path(name_or_path)
     if not path.is_file():
-        raise BenchError(f"SCANet config {name_or_path!r}: not small, paper or a JSON file")
+        raise BenchError(f"SCANet config {name_or_path!r}: not small, paper, tiny or a JSON file")
     try:
         data = json.loads(path.read_text())
     except (OSError, ValueError) as exc:

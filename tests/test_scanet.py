@@ -304,7 +304,7 @@ def test_train_errors_are_one_line(trained, tiny_data, tiny_config, tmp_path):
     res = runner.invoke(bench, [*base, "--config", str(other), "--out", str(trained), "--resume"])
     assert res.exit_code == 2 and "another config (d_model differ)" in res.output
     res = runner.invoke(bench, [*base, "--config", "nope", "--out", str(tmp_path)])
-    assert res.exit_code == 2 and "not small, paper or a JSON file" in res.output
+    assert res.exit_code == 2 and "not small, paper, tiny or a JSON file" in res.output
     with pytest.raises(BenchError, match="no test split"):
         check_split(tiny_data, "test")
 

@@ -12,7 +12,7 @@ CORRECTOR_VIEWS = ("clean", "noisy")
 #: The benchmark's default noise, calibrated so that the assembler-alone row lands on the
 #: paper's MEPNet row (docs/BENCHMARK.md, "Calibration"; `perf/calibrate_noise.py`). It is
 #: lower than the dataset's default on purpose: the two answer different questions.
-DEFAULT_NOISE = "gaussian:sigma=25"
+DEFAULT_NOISE = "gaussian:sigma=40"
 ISOLATIONS = ("sandbox", "in-process")
 
 

@@ -46,6 +46,20 @@ def chamfer_distance(a: np.ndarray, b: np.ndarray) -> float:
     return _normalised_cd(pa, pb, none_a, none_b, None)
 
 
+def true_samples(
+    truth: Assembly, points_per_part: int, seed: int
+) -> tuple[np.ndarray, list[np.ndarray]]:
+    """The true model's surface samples, (parts, points_per_part, 3) in LDU, and each part's
+    samples in its own frame (to be moved to a predicted pose of that part)."""
+    k = points_per_part
+    gt = truth.surface_points(k, seed).reshape(len(truth.placements), k, 3)
+    local = [
+        (pts - p.pose.translation_ldu()) @ p.pose.rotation()
+        for pts, p in zip(gt, truth.placements, strict=True)
+    ]
+    return gt, local
+
+
 def manual_chamfer(
     truth: Assembly, shapes: Mapping[str, Assembly], points_per_part: int, seed: int
 ) -> dict[str, float]:
@@ -58,12 +72,7 @@ def manual_chamfer(
     Predicted parts beyond the truth's count are ignored; a shape with no parts, or an empty
     truth, gives NaN. Shapes with equal placements share one computation.
     """
-    k = points_per_part
-    gt = truth.surface_points(k, seed).reshape(len(truth.placements), k, 3)
-    local = [
-        (pts - p.pose.translation_ldu()) @ p.pose.rotation()
-        for pts, p in zip(gt, truth.placements, strict=True)
-    ]
+    gt, local = true_samples(truth, points_per_part, seed)
     scale = np.asarray(CD_NORMALISER_LDU)
     gt_norm = gt.reshape(-1, 3) / scale
     gt_tree: list = []  # built on first need, then shared by every shape

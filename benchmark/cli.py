@@ -13,7 +13,14 @@ import click
 
 from benchmark.config import DEFAULT_NOISE
 from benchmark.errors import BenchError
-from legoeca.clitools import MANUALS, SEED, WORKERS, OneLineErrors, user_errors
+from legoeca.clitools import (
+    MANUALS,
+    SEED,
+    WORKERS,
+    OneLineErrors,
+    executor_options,
+    user_errors,
+)
 from legoeca.manual import MAX_STEPS
 
 MAX_POINTS_PER_PART = 100_000  # ten times the default; more only costs memory
@@ -107,18 +114,7 @@ def list_cmd() -> None:
     show_default=True,
     help="Parallel processes (results do not depend on it).",
 )
-@click.option(
-    "--executor",
-    type=click.Choice(["local", "dask", "dask-local"]),
-    default="local",
-    show_default=True,
-    help="Where manuals run: local processes, a Dask cluster, or a Dask LocalCluster.",
-)
-@click.option(
-    "--scheduler",
-    default=None,
-    help="--executor dask: the scheduler, tcp://HOST:PORT or a scheduler JSON file.",
-)
+@executor_options("manuals")
 @click.option(
     "--points-per-part",
     type=click.IntRange(1, MAX_POINTS_PER_PART),

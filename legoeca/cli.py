@@ -8,7 +8,15 @@ from pathlib import Path
 
 import click
 
-from .clitools import MANUALS, MAX_MANUALS, SEED, WORKERS, OneLineErrors, user_errors
+from .clitools import (
+    MANUALS,
+    MAX_MANUALS,
+    SEED,
+    WORKERS,
+    OneLineErrors,
+    executor_options,
+    user_errors,
+)
 from .errors import UserError
 
 
@@ -185,18 +193,7 @@ def render_manual(seed: int, out: Path, size: int, backend: str | None) -> None:
     default=None,
     help="Offscreen GL backend (default: automatic, or $PYOPENGL_PLATFORM).",
 )
-@click.option(
-    "--executor",
-    type=click.Choice(["local", "dask", "dask-local"]),
-    default="local",
-    show_default=True,
-    help="Where shards are made: local processes, a Dask cluster, or a Dask LocalCluster.",
-)
-@click.option(
-    "--scheduler",
-    default=None,
-    help="--executor dask: the scheduler, tcp://HOST:PORT or a scheduler JSON file.",
-)
+@executor_options("shards")
 @click.option(
     "--retries",
     type=click.IntRange(0, 100),

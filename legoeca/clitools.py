@@ -18,6 +18,27 @@ MANUALS = click.IntRange(1, MAX_MANUALS)
 WORKERS = click.IntRange(1, MAX_WORKERS)
 
 
+def executor_options(what: str):
+    """`--executor` and `--scheduler`, the same for both CLIs (legoeca.executors): `what` names
+    the unit of work in the help text (shards, manuals)."""
+
+    def decorate(fn):
+        fn = click.option(
+            "--scheduler",
+            default=None,
+            help="--executor dask: the scheduler, tcp://HOST:PORT or a scheduler JSON file.",
+        )(fn)
+        return click.option(
+            "--executor",
+            type=click.Choice(["local", "dask", "dask-local"]),
+            default="local",
+            show_default=True,
+            help=f"Where {what} run: local processes, a Dask cluster, or a Dask LocalCluster.",
+        )(fn)
+
+    return decorate
+
+
 def user_errors(fn):
     """Turn a UserError (or a bad file) into one line `Error: …` on stderr and exit code 2."""
 

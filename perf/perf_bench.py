@@ -27,7 +27,7 @@ from collections.abc import Mapping
 import numpy as np
 from scipy.spatial import cKDTree
 
-from benchmark.chamfer import CD_NORMALISER_LDU, CD_SCALE, manual_chamfer
+from benchmark.chamfer import CD_NORMALISER_LDU, CD_SCALE, manual_chamfer, true_samples
 from benchmark.config import BenchConfig
 from benchmark.runner import run_benchmark
 from benchmark.setwise import ManualResult
@@ -45,11 +45,7 @@ def scipy_manual_chamfer(
 ) -> dict[str, float]:
     """The baseline: the CD as the benchmark computed it with scipy (same definition)."""
     k = points_per_part
-    gt = truth.surface_points(k, seed).reshape(len(truth.placements), k, 3)
-    local = [
-        (pts - p.pose.translation_ldu()) @ p.pose.rotation()
-        for pts, p in zip(gt, truth.placements, strict=True)
-    ]
+    gt, local = true_samples(truth, k, seed)
     scale = np.asarray(CD_NORMALISER_LDU)
     tree = {"balanced_tree": False, "compact_nodes": False, "leafsize": 64}
     out: dict[str, float] = {}

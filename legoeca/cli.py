@@ -18,6 +18,7 @@ from .clitools import (
     user_errors,
 )
 from .errors import UserError
+from .presets import PRESETS, get_preset
 
 
 @click.group(cls=OneLineErrors, context_settings={"help_option_names": ["-h", "--help"]})
@@ -141,7 +142,15 @@ def render_manual(seed: int, out: Path, size: int, backend: str | None) -> None:
     type=MANUALS,
     default=1429,
     show_default=True,
-    help="How many manuals (1429 is the paper's scale, about 120k examples).",
+    help="How many manuals (1429 is the paper's scale; with --preset paper, about 120k examples).",
+)
+@click.option(
+    "--preset",
+    type=click.Choice(sorted(PRESETS)),
+    default=None,
+    help="A named dataset: 'paper' sets the noise copies so the examples after de-duplication "
+    "match the paper (~120k at 1429 manuals); --manuals/--noise given here still win. The "
+    "projected time and disk are printed before it starts.",
 )
 @click.option(
     "--out",
@@ -219,8 +228,11 @@ def render_manual(seed: int, out: Path, size: int, backend: str | None) -> None:
     "--progress/--no-progress", default=True, show_default=True, help="Show a progress bar."
 )
 @user_errors
+@click.pass_context
 def generate(
+    ctx: click.Context,
     manuals: int,
+    preset: str | None,
     out: Path,
     workers: int | None,
     seed: int,
@@ -244,6 +256,14 @@ def generate(
     from .manual import ManualConfig
     from .noise import NoiseConfig
 
+    chosen = get_preset(preset) if preset else None
+    if chosen is not None:
+        # the preset's values, unless given on the command line
+        given = click.core.ParameterSource.COMMANDLINE
+        if ctx.get_parameter_source("manuals") != given:
+            manuals = chosen.manuals
+        if ctx.get_parameter_source("noise_text") != given:
+            noise_text = chosen.noise
     try:
         manual = ManualConfig(image_size=image_size, **parse_steps(steps_text))
     except ValueError as exc:
@@ -260,6 +280,8 @@ def generate(
         backend=backend,
     )
     pool = ExecutorConfig(executor, config.workers, scheduler, retries)
+    if chosen is not None:
+        click.echo(chosen.projection(config.manuals, config.workers))
     try:
         summary = run_generate(
             config,

@@ -9,11 +9,14 @@ arrive. Kinds (docs/CLUSTER.md):
 - ``dask``: an existing Dask cluster, ``--scheduler tcp://HOST:PORT`` (or a scheduler file).
 - ``dask-local``: a Dask ``LocalCluster`` of ``--workers`` single-threaded processes.
 
-On Dask, a task that raises is resubmitted up to ``retries`` times; a task whose worker
-process dies is rescheduled by the scheduler itself (its ``allowed-failures`` setting, which
-``dask-local`` sets to ``retries``). Past that the run stops with `TaskFailed`, naming the task
-and the worker's error. Exceptions of the types the caller calls final (a deterministic failure,
-a user mistake) stop the run at once, re-raised as they are.
+On Dask, at most as many tasks as the cluster has worker threads are in flight at once, and each
+finished task lets the next one in: a free worker takes the next task, as with loky, rather than
+the scheduler dealing every task out at the start (shards differ in length, so dealing them out
+leaves one worker idle at the end). A task that raises is resubmitted up to ``retries`` times; a
+task whose worker process dies is rescheduled by the scheduler itself (its ``allowed-failures``
+setting, which ``dask-local`` sets to ``retries``). Past that the run stops with `TaskFailed`,
+naming the task and the worker's error. Exceptions of the types the caller calls final (a
+deterministic failure, a user mistake) stop the run at once, re-raised as they are.
 
 Dask is an optional extra (``pip install legoeca[dask]``): it is imported only here, only for
 the Dask kinds, and its absence is a one-line `UserError` naming the extra.
@@ -23,6 +26,7 @@ from __future__ import annotations
 
 import contextlib
 import importlib
+import itertools
 import logging
 import multiprocessing
 import uuid
@@ -141,6 +145,11 @@ class DaskExecutor:
         threads = sum(w.get("nthreads", 1) for w in client.scheduler_info()["workers"].values())
         self.workers = max(1, threads)
 
+    def _slots(self) -> int:
+        """How many tasks may be in flight: the cluster's worker threads now (workers may
+        join or leave while a run goes on), at least 1."""
+        return max(1, sum(self.client.nthreads().values()))
+
     @contextlib.contextmanager
     def queue(self) -> Iterator[Any]:
         """A queue held by the scheduler: tasks on any machine `put` into it."""
@@ -172,13 +181,19 @@ class DaskExecutor:
             live.append(future)
             return future
 
-        pending = distributed.as_completed([submit(i) for i in range(len(tasks))])
+        waiting = iter(range(len(tasks)))
+        first = [submit(i) for i in itertools.islice(waiting, self._slots())]
+        pending = distributed.as_completed(first)
         try:
             for future in pending:
                 i = number[future.key]
                 if future.status == "finished":
                     result = future.result()
                     future.release()
+                    # one new task per finished one, so a free worker takes the next task
+                    # (as loky does) instead of the scheduler splitting them all up front
+                    for j in itertools.islice(waiting, max(0, self._slots() - pending.count())):
+                        pending.add(submit(j))
                     yield i, result
                     continue
                 error = future.exception()

@@ -10,6 +10,7 @@ import json
 import os
 import shutil
 import sys
+import time
 from pathlib import Path
 
 import pandas as pd
@@ -102,6 +103,25 @@ def same_bytes(a: Path, b: Path) -> None:
     assert digests(a) == digests(b)
     for name in digests(a):
         assert (a / name).read_bytes() == (b / name).read_bytes()
+
+
+def report_load(i: int) -> int:
+    """A task that says how many tasks the scheduler has handed to workers right now."""
+    from distributed import get_client
+
+    busy = sum(len(keys) for keys in get_client().processing().values())
+    time.sleep(0.2)
+    return busy
+
+
+def test_no_more_tasks_in_flight_than_worker_threads(scheduler):
+    """A free worker takes the next task: the scheduler never holds more than one per thread
+    (dealt out up front, 8 tasks would put 2 on each of the 2 workers)."""
+    with open_executor(on_cluster(scheduler)) as pool:
+        tasks = [(i,) for i in range(8)]
+        seen = dict(pool.map_unordered(report_load, tasks, [f"task {i}" for i in range(8)]))
+    assert sorted(seen) == list(range(8))
+    assert 1 <= max(seen.values()) <= 2
 
 
 # ---------------------------------------------------------------------- generation

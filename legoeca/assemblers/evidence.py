@@ -9,13 +9,14 @@ already showed that colour (an old part of the same colour) is neutral.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from PIL import Image
-from scipy.ndimage import gaussian_filter, gaussian_laplace
+from scipy.ndimage import gaussian_laplace
 
 from ..colors import rgb
+from .blur import gaussian_blur
 
 # Brightness levels at which the evidence of a colour is tabulated (the manual shades a
 # part's colour by a factor in 0.5..1; templates say which factor each point gets).
@@ -63,6 +64,7 @@ class Before:
     whole: bool  # colour values are whole numbers (an unresampled 8-bit render)
     back: np.ndarray  # (h, w) bool: white background
     mid: np.ndarray  # (h, w) bool: mid-tone pixels
+    _blurred: dict[float, np.ndarray] = field(default_factory=dict, compare=False, repr=False)
 
     @classmethod
     def of(cls, color: np.ndarray, depth: np.ndarray, size: tuple[int, int]) -> Before:
@@ -75,6 +77,16 @@ class Before:
         for a in arrays:
             a.setflags(write=False)  # shared by the copies of a step
         return cls(arrays[0], arrays[1], whole, arrays[2], arrays[3])
+
+    def blurred(self, sigma: float) -> np.ndarray:
+        """The colour blurred by `sigma` px, computed once per sigma: noisy copies of a step
+        often share it (the blur is capped at MAX_BLUR, which any noise over about 75 reaches)."""
+        hit = self._blurred.get(sigma)
+        if hit is None:
+            hit = gaussian_blur(self.color, sigma)
+            hit.setflags(write=False)
+            self._blurred[sigma] = hit
+        return hit
 
 
 @dataclass
@@ -121,8 +133,8 @@ class Evidence:
         tau_change = float(np.hypot(tau_change, NOISE_TAU_GAIN * left))
         bef = before.color
         if blur > 0:
-            img = gaussian_filter(img, (blur, blur, 0), mode="nearest")
-            bef = gaussian_filter(bef, (blur, blur, 0), mode="nearest")
+            img = gaussian_blur(img, blur)
+            bef = before.blurred(blur)
         depth = before.depth
         diff = img - bef
         d2 = np.einsum("hwc,hwc->hw", diff, diff)

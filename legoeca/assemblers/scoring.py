@@ -15,6 +15,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
 from .templates import HALF_UNITS_LDU, Projection
@@ -83,17 +84,51 @@ def score_points(
 ) -> np.ndarray:
     """Evidence summed (C,) under `points` placed at each pose row (hx, y, hz, yaw); point i
     reads row `rows[i]` of the padded evidence `table` (L, (h + 2) * (w + 2)); `depth_map` is
-    padded (h + 2, w + 2)."""
+    padded (h + 2, w + 2).
+
+    The projection, look-up and depth test of every (pose, point) pair run in one compiled
+    loop (`_visible_evidence`, the same float64 and float32 arithmetic as `_project` and
+    `_visible`); the sum per pose is numpy's own, so scores are the same to the bit."""
     out = np.zeros(len(poses), np.float32)
     if not len(points):
         return out
-    flat_table = table.ravel()
-    offset = (np.asarray(rows, np.int64) * table.shape[1])[None, :]
+    h, w = depth_map.shape[0] - 2, depth_map.shape[1] - 2
+    uv = proj.pixels(points)
+    point_depth = proj.depth(points)
+    offset = np.asarray(rows, np.int64) * table.shape[1]
+    flat_table, flat_depth = table.ravel(), depth_map.ravel()
     for s in range(0, len(poses), chunk):
-        flat, depth, _ = _project(points, poses[s : s + chunk], proj, depth_map.shape)
-        e = flat_table[flat + offset]
-        vis = _visible(flat, depth, depth_map, tol)
-        out[s : s + chunk] = np.where(vis, e, np.float32(0.0)).sum(axis=1)
+        t = poses[s : s + chunk, :3].astype(np.float64) * HALF_UNITS_LDU
+        shift = t @ proj.a.T
+        pose_depth = t @ proj.a_depth
+        e = _visible_evidence(
+            uv, point_depth, shift, pose_depth, offset, flat_table, flat_depth, h, w, tol
+        )
+        out[s : s + chunk] = e.sum(axis=1)
+    return out
+
+
+@numba.njit(cache=True, nogil=True)
+def _visible_evidence(
+    uv, point_depth, shift, pose_depth, offset, table, depth_map, h, w, tol
+):  # pragma: no cover - compiled
+    """(C, N) float32: the evidence under point n at pose c where the point shows (in front of
+    or level with the shape so far, or on the border), else 0."""
+    n_poses, n_points = shift.shape[0], uv.shape[0]
+    out = np.empty((n_poses, n_points), np.float32)
+    tol32 = np.float32(tol)
+    for c in range(n_poses):
+        su, sv = shift[c, 0], shift[c, 1]
+        for n in range(n_points):
+            col = min(max(np.floor(uv[n, 0] + su), -1.0), float(w))
+            row = min(max(np.floor(uv[n, 1] + sv), -1.0), float(h))
+            flat = np.int64((row + 1.0) * (w + 2) + (col + 1.0))
+            scene = depth_map[flat]
+            depth = np.float32(point_depth[n] + pose_depth[c])
+            if scene == 0 or depth <= scene + tol32:
+                out[c, n] = table[flat + offset[n]]
+            else:
+                out[c, n] = 0.0
     return out
 
 

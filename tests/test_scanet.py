@@ -15,12 +15,28 @@ from click.testing import CliRunner
 from benchmark.cli import main as bench
 from benchmark.errors import BenchError
 from benchmark.scanet.config import GRID, ScanetConfig, load_config
-from benchmark.scanet.data import PartTable, ScanetDataset, check_split, collate, prepare
+from benchmark.scanet.data import (
+    PartTable,
+    ScanetDataset,
+    check_split,
+    collate,
+    part_centre_ldu,
+    part_uv,
+    prepare,
+)
 from benchmark.scanet.lattice import bins_pose, pose_bins
 from benchmark.scanet.loss import scanet_loss
-from benchmark.scanet.model import Scanet
+from benchmark.scanet.model import (
+    Scanet,
+    relative_to_absolute,
+    sample_at,
+    sine_points,
+    sine_positions,
+)
 from benchmark.scanet.policy import PartHeads, correct_part
 from benchmark.scanet.train import (
+    CHECKPOINT_FORMAT,
+    CHECKPOINT_VERSION,
     TrainOptions,
     load_checkpoint,
     load_model,
@@ -131,6 +147,7 @@ def synthetic(config: ScanetConfig, table: PartTable, n_parts: int, seed: int) -
         occupancy_before=rng.random((GRID,) * 3) > 0.97,
         occupancy_after=rng.random((GRID,) * 3) > 0.97,
         pixels=torch.from_numpy(pixel_index(cam, config)),
+        camera=cam,
         part_ids=ids,
         predicted=poses,
         correct=poses[::-1],
@@ -170,6 +187,8 @@ def test_one_batch_overfits(tiny_data, table):
     config = ScanetConfig.from_dict(TINY)
     ds = ScanetDataset(tiny_data, "train", config, table)
     batch = collate([ds[i] for i in range(min(4, len(ds)))])
+    uv = batch["part_uv"][batch["part_mask"]]  # the manual's camera frames the model
+    assert uv.dtype == torch.float32 and len(uv) > 0 and bool((uv.abs() < 1).all())
     model = Scanet(config, table).train()
     opt = torch.optim.AdamW(model.parameters(), lr=1e-2)
     losses = []
@@ -221,6 +240,67 @@ def test_bad_checkpoints_are_one_line_errors(tmp_path):
     torch.save({"weights": torch.zeros(2)}, tmp_path / "other.pt")
     with pytest.raises(BenchError, match="not a SCANet checkpoint"):
         load_checkpoint(tmp_path / "other.pt")
+    old = {"format": CHECKPOINT_FORMAT, "format_version": CHECKPOINT_VERSION - 1}
+    torch.save(old, tmp_path / "old.pt")
+    with pytest.raises(BenchError, match=f"version {CHECKPOINT_VERSION - 1}, expected"):
+        load_checkpoint(tmp_path / "old.pt")
+
+
+def test_part_uv_is_the_projected_centre_of_the_part():
+    cat = default_catalog()
+    brick = cat["3001"]  # 2 x 4 brick, 3 plates (24 LDU) high, footprint centred on the pose
+    assert part_centre_ldu(brick, Pose(1, 2, -0.5, 1)).tolist() == [20.0, 28.0, -10.0]
+    # seen from azimuth 90: image right is world +x; 64 x 32 px, so xmag 200 and ymag 100 LDU
+    cam = Camera((0.0, 12.0, 0.0), 200.0, elevation=30.0, azimuth=90.0, width=64, height=32)
+    poses = [Pose(0, 0, 0, 0), Pose(5, 0, 0, 0), Pose(0, 3, 0, 2), Pose(1, 2, -0.5, 1)]
+    uv = part_uv(cam, [brick] * 4, poses)
+    assert uv.dtype == np.float32 and uv.shape == (4, 2)
+    np.testing.assert_allclose(uv[0], [0, 0], atol=1e-6)  # at the camera target
+    np.testing.assert_allclose(uv[1], [100 / 200, 0], atol=1e-6)  # 100 LDU right
+    np.testing.assert_allclose(uv[2], [0, -24 * np.cos(np.radians(30)) / 100], atol=1e-6)  # up
+    px, _ = cam.project(np.array([[20.0, 28.0, -10.0]]))
+    np.testing.assert_allclose(uv[3], [px[0, 0] / 32 - 1, px[0, 1] / 16 - 1], atol=1e-6)
+    # parts a fitted camera frames are inside the view
+    parts = [cat["3001"], cat["3004"], cat["2357"]]
+    poses = [Pose(-4, 0, 2.5, 1), Pose(3.5, 6, -1, 0), Pose(0, 12, 4, 3)]
+    verts = [
+        p.mesh.vertices @ q.rotation().T + q.translation_ldu()
+        for p, q in zip(parts, poses, strict=True)
+    ]
+    uv = part_uv(Camera.fit_points(np.concatenate(verts)), parts, poses)
+    assert np.all(np.abs(uv) < 1)
+    assert part_uv(cam, [], []).shape == (0, 2)
+
+
+def test_reference_points_sample_and_encode_the_right_place():
+    feats = torch.zeros(1, 2, 4, 8)
+    feats[0, 0, 1, 6] = (
+        1.0  # row 1, column 6: centre at u = (6.5 / 8) * 2 - 1, v = (1.5 / 4) * 2 - 1
+    )
+    uv = torch.tensor([[[0.625, -0.25], [-0.625, -0.25]]])
+    out = sample_at(feats, uv)
+    assert out.shape == (1, 2, 2)
+    assert out[0, 0].tolist() == [1.0, 0.0] and out[0, 1].tolist() == [0.0, 0.0]
+    # a point at a pixel centre gets that pixel's row of the memory's positional encoding
+    torch.testing.assert_close(sine_points(uv[0, :1], 16)[0], sine_positions(4, 8, 16, "cpu")[14])
+
+
+def test_relative_position_head_gathers_absolute_bins():
+    offsets = torch.arange(2 * GRID - 1, dtype=torch.float32) - (GRID - 1)  # logit = its offset
+    bins = torch.tensor([[[0, 64, GRID - 1], [7, GRID - 1, 0]]])  # (B 1, P 2, 3 axes)
+    rel = offsets.expand(1, 2, 3, -1)
+    absolute = relative_to_absolute(rel, bins)
+    assert absolute.shape == (1, 2, 3, GRID)
+    expect = torch.arange(GRID, dtype=torch.float32) - bins[..., None]
+    assert torch.equal(absolute, expect)  # bin b is the slice entry at offset b - b_pred
+    peak = torch.zeros(1, 2, 3, 2 * GRID - 1)
+    peak[..., GRID - 1] = 1.0  # offset 0: keep the assembler's bin, at the grid edges too
+    kept = relative_to_absolute(peak, bins)
+    assert torch.equal(kept.argmax(-1), bins) and torch.equal(kept.sum(-1), torch.ones(1, 2, 3))
+    step = torch.zeros(1, 2, 3, 2 * GRID - 1)
+    step[..., GRID] = 1.0  # offset +1: one bin over, anywhere but past the last bin
+    moved = relative_to_absolute(step, bins)
+    assert moved[0, 0, 0, 1] == 1 and moved[0, 0, 1, 65] == 1 and moved[0, 0, 2].sum() == 0
 
 
 def _heads(status, rotation=0, x=65, y=16, z=65):

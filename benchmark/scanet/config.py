@@ -66,8 +66,8 @@ class ScanetConfig:
         for need in (side, 16, self.project_stride):
             if self.image_size % need:
                 problems.append(f"image_size {self.image_size} is not a multiple of {need}")
-        if self.d_model % 2 or self.d_model % self.heads:
-            problems.append(f"d_model {self.d_model} must be even and divisible by heads")
+        if self.d_model % 4 or self.d_model % self.heads:
+            problems.append(f"d_model {self.d_model} must be a multiple of 4 and of heads")
         if len(self.resnet_widths) != len(self.resnet_blocks):
             problems.append("resnet_widths and resnet_blocks differ in length")
         if len(self.hourglass) < 2 or self.stacks < 1 or self.decoder_layers < 1:

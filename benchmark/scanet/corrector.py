@@ -73,6 +73,7 @@ class ScanetCorrector:
             occupancy_before=view.voxels[0],
             occupancy_after=view.voxels[1],
             pixels=self._pixel_index(view),
+            camera=view.camera,
             part_ids=[p.part_id for p in view.parts],
             predicted=[p.pose for p in view.parts],
         )

@@ -4,7 +4,9 @@ batches padded to the largest part count with a `part_mask` (docs/SCANET.md).
 One prepared example holds `manual_image`, `render` (3, S, S) uint8; `shape_before`,
 `shape_after` (D, D, D) bool (the 130³ grids max-pooled); `pixel_index` (D³,) int64 (where each
 cell centre projects, -1 outside); per part `part_type`, `part_yaw` (P,) int64, `pose6` (P, 6),
-`crops` (P, 3, c, c) uint8, `predicted` (P, 4) (x, y, z, yaw); and, when labelled, the
+`crops` (P, 3, c, c) uint8, `predicted` (P, 4) (x, y, z, yaw), `predicted_bins` (P, 3) int64
+(its position bins), `part_uv` (P, 2) float32 (its reference point: where the centre of the
+part at that pose falls in the image, in [-1, 1] inside the view); and, when labelled, the
 `correct` poses (P, 4) and the `status`, `rotation` (P,) and `position` (P, 3) targets.
 """
 
@@ -20,7 +22,7 @@ from torch.utils.data import Dataset
 from benchmark.errors import BenchError
 from legoeca.assembly import GRID_ORIGIN, VOXEL_LDU, Pose, part_grid
 from legoeca.camera import Camera
-from legoeca.parts import Catalog
+from legoeca.parts import Catalog, Part
 
 from .config import PART_GRID, ScanetConfig
 from .lattice import fold_yaw, pose6, pose_bins
@@ -31,6 +33,8 @@ PER_PART = (
     "pose6",
     "crops",
     "predicted",
+    "predicted_bins",
+    "part_uv",
     "correct",
     "status",
     "rotation",
@@ -83,6 +87,25 @@ def pixel_index(camera: Camera, config: ScanetConfig) -> np.ndarray:
     return np.where(inside, row * side + col, -1)
 
 
+def part_centre_ldu(part: Part, pose: Pose) -> np.ndarray:
+    """The centre of a part's body (the box around its voxels) at a pose, in world LDU."""
+    cells = part.voxels_at(pose.yaw)
+    hx, y, hz = pose.half
+    mid = (cells.min(0) + cells.max(0) + 1) / 2.0 + (hx, 2 * y, hz)
+    return mid * VOXEL_LDU
+
+
+def part_uv(camera: Camera, parts: Sequence[Part], poses: Sequence[Pose]) -> np.ndarray:
+    """Each part's reference point (P, 2): its centre at its pose projected by `camera`, as
+    (u, v) in [-1, 1] inside the view (x right, y down; `grid_sample(align_corners=False)`)."""
+    if not parts:
+        return np.zeros((0, 2), np.float32)
+    centres = np.stack([part_centre_ldu(p, q) for p, q in zip(parts, poses, strict=True)])
+    px, _ = camera.project(centres)
+    size = np.array([camera.width, camera.height], float)
+    return (px / size * 2.0 - 1.0).astype(np.float32)
+
+
 def resize(images: torch.Tensor, side: int) -> torch.Tensor:
     """(N, 3, H, W) uint8 -> (N, 3, side, side) uint8 (antialiased bilinear)."""
     if images.shape[-1] == side and images.shape[-2] == side:
@@ -107,13 +130,16 @@ def prepare(
     occupancy_before: np.ndarray,
     occupancy_after: np.ndarray,
     pixels: torch.Tensor,
+    camera: Camera,
     part_ids: Sequence[str],
     predicted: Sequence[Pose],
     correct: Sequence[Pose] | None = None,
     statuses: Sequence[int] | None = None,
 ) -> dict:
-    """One example as SCANet's tensors (images (3, H, W) / crops (P, 3, h, w) uint8)."""
+    """One example as SCANet's tensors (images (3, H, W) / crops (P, 3, h, w) uint8; `camera`
+    is the manual's, which drew the images)."""
     s = config.image_size
+    parts = [table.catalog[p] for p in part_ids]
     item = {
         "manual_image": resize(manual_image[None], s)[0],
         "render": resize(render[None], s)[0],
@@ -127,19 +153,22 @@ def prepare(
         "pose6": torch.tensor([pose6(p) for p in predicted], dtype=torch.float32).reshape(-1, 6),
         "crops": resize(crops, config.crop_size),
         "predicted": _rows(predicted),
+        "predicted_bins": _bins(predicted),
+        "part_uv": torch.from_numpy(part_uv(camera, parts, predicted)),
     }
     if correct is not None and statuses is not None:
-        parts = [table.catalog[p] for p in part_ids]
         item["correct"] = _rows(correct)
         item["status"] = torch.tensor(list(statuses), dtype=torch.int64)
         item["rotation"] = torch.tensor(
             [fold_yaw(part, c.yaw) for part, c in zip(parts, correct, strict=True)],
             dtype=torch.int64,
         )
-        item["position"] = torch.tensor([pose_bins(c) for c in correct], dtype=torch.int64).reshape(
-            -1, 3
-        )
+        item["position"] = _bins(correct)
     return item
+
+
+def _bins(poses: Sequence[Pose]) -> torch.Tensor:
+    return torch.tensor([pose_bins(p) for p in poses], dtype=torch.int64).reshape(-1, 3)
 
 
 def _rows(poses: Sequence[Pose]) -> torch.Tensor:
@@ -208,6 +237,7 @@ class ScanetDataset(Dataset):
             occupancy_before=raw["occupancy_before"].numpy(),
             occupancy_after=raw["occupancy_after"].numpy(),
             pixels=self.pixels(raw["manual_index"]),
+            camera=self.cameras[raw["manual_index"]],
             part_ids=raw["part_ids"],
             predicted=pred,
             correct=corr,

@@ -3,7 +3,8 @@ DETR-style transformer with padding masked, and the status / rotation / position
 
 `Scanet(config, table)(batch)` returns one dict of logits per decoder layer (the last is the
 answer; the others feed the auxiliary losses): `status` (B, P, 4), `rotation` (B, P, 4),
-`x`, `y`, `z` (B, P, 130). Padded parts are never encoded, never attended to, and their
+`x`, `y`, `z` (B, P, 130) (the position head predicts offsets from the assembler's bins, gathered
+into absolute bins). Padded parts are never encoded, never attended to, and their
 rows are meaningless.
 """
 
@@ -31,17 +32,44 @@ N_STATUS = 4
 N_YAWS = 4
 
 
+def sine_encoding(t: torch.Tensor, dim: int) -> torch.Tensor:
+    """DETR's 1-D sine encoding of positions `t` (N,) in [0, 1] across the image, (N, dim)."""
+    n = dim // 2
+    freq = 1.0 / (10000 ** (torch.arange(n, device=t.device, dtype=torch.float32) / n))
+    angle = t.float()[:, None] * (2 * math.pi) * freq[None]
+    return torch.cat([angle.sin(), angle.cos()], 1)
+
+
 def sine_positions(h: int, w: int, dim: int, device) -> torch.Tensor:
-    """DETR's 2-D sine positional encoding, (h * w, dim)."""
-    quarter = dim // 4
-    freq = 1.0 / (10000 ** (torch.arange(quarter, device=device, dtype=torch.float32) / quarter))
-    ys = (torch.arange(h, device=device, dtype=torch.float32) + 0.5) / h * 2 * math.pi
-    xs = (torch.arange(w, device=device, dtype=torch.float32) + 0.5) / w * 2 * math.pi
-    py = ys[:, None] * freq[None]
-    px = xs[:, None] * freq[None]
-    pe_y = torch.cat([py.sin(), py.cos()], 1)[:, None, :].expand(h, w, -1)
-    pe_x = torch.cat([px.sin(), px.cos()], 1)[None, :, :].expand(h, w, -1)
+    """DETR's 2-D sine positional encoding of the pixel centres of an h x w map, (h * w, dim):
+    the y encoding then the x encoding, `dim / 2` each."""
+    ys = (torch.arange(h, device=device, dtype=torch.float32) + 0.5) / h
+    xs = (torch.arange(w, device=device, dtype=torch.float32) + 0.5) / w
+    pe_y = sine_encoding(ys, dim // 2)[:, None, :].expand(h, w, -1)
+    pe_x = sine_encoding(xs, dim // 2)[None, :, :].expand(h, w, -1)
     return torch.cat([pe_y, pe_x], -1).reshape(h * w, -1)
+
+
+def sine_points(uv: torch.Tensor, dim: int) -> torch.Tensor:
+    """The same encoding at points (N, 2) given as (u, v) in [-1, 1] (`grid_sample`
+    coordinates), (N, dim): a point at a pixel centre gets that pixel's `sine_positions` row."""
+    t = (uv.float() + 1.0) / 2.0
+    return torch.cat([sine_encoding(t[:, 1], dim // 2), sine_encoding(t[:, 0], dim // 2)], -1)
+
+
+def sample_at(features: torch.Tensor, uv: torch.Tensor) -> torch.Tensor:
+    """Features (B, C, H, W) sampled bilinearly at points uv (B, P, 2) in [-1, 1] -> (B, P, C)
+    (zero outside the image)."""
+    grid = uv.to(features.dtype)[:, :, None, :]
+    out = F.grid_sample(features, grid, mode="bilinear", align_corners=False)
+    return out[..., 0].transpose(1, 2)
+
+
+def relative_to_absolute(rel: torch.Tensor, bins: torch.Tensor) -> torch.Tensor:
+    """Position logits relative to the assembler's bin (..., 2 * GRID - 1), offsets -(GRID - 1)
+    .. GRID - 1, as absolute bin logits (..., GRID): bin b gets rel[b - bins + GRID - 1]."""
+    index = torch.arange(GRID, device=rel.device) - bins[..., None] + (GRID - 1)
+    return rel.gather(-1, index)
 
 
 def _mlp(din: int, dhid: int, dout: int) -> nn.Sequential:
@@ -70,6 +98,10 @@ class Scanet(nn.Module):
         self.part_voxels = VoxelCodeEncoder(c.part_encoder, half)
         self.pose = _mlp(6, half, half)
         self.crop = SmallResNet(c.resnet_widths, c.resnet_blocks, half)
+        # reference points (our addition, docs/SCANET.md): the difference-extractor input at the
+        # part's image position, and a sine encoding of that position
+        self.reference_features = nn.Linear(2 * c.feature_dim, c.d_model)
+        self.reference_position = nn.Linear(c.d_model, c.d_model)
         # transformer
         self.encoder = nn.ModuleList(
             nn.TransformerEncoderLayer(c.d_model, c.heads, c.ffn, c.dropout, batch_first=True)
@@ -83,7 +115,8 @@ class Scanet(nn.Module):
         # component pose corrector
         self.status_head = _mlp(c.d_model, c.d_model, N_STATUS)
         self.rotation_head = _mlp(c.d_model, c.d_model, N_YAWS)
-        self.position_head = _mlp(c.d_model, c.d_model, 3 * GRID)
+        # relative to the assembler's bin (our addition, docs/SCANET.md)
+        self.position_head = _mlp(c.d_model, c.d_model, 3 * (2 * GRID - 1))
 
     # -- pieces ---------------------------------------------------------------------------------
     def _branch(self, image: torch.Tensor, shape: torch.Tensor, batch: dict, code) -> torch.Tensor:
@@ -105,13 +138,17 @@ class Scanet(nn.Module):
         full[mask] = codes
         return full.sum(1) / mask.sum(1, keepdim=True).clamp(min=1)
 
-    def _queries(self, batch: dict) -> torch.Tensor:
-        """Component features (B, P, d_model); padded rows stay zero and are never encoded."""
+    def _queries(self, batch: dict, features: torch.Tensor) -> torch.Tensor:
+        """Component features (B, P, d_model), with each part's reference point (`features`:
+        the difference extractor's input); padded rows stay zero and are never encoded."""
         mask = batch["part_mask"]
         grids = self.part_grids[4 * batch["part_type"][mask] + batch["part_yaw"][mask]]
         shape_pose = self.part_voxels(grids) + self.pose(batch["pose6"][mask])
         crops = batch["crops"][mask].float() / 255.0
         feats = torch.cat([shape_pose, self.crop(crops)], -1)
+        uv = batch["part_uv"]
+        feats = feats + self.reference_features(sample_at(features, uv)[mask])
+        feats = feats + self.reference_position(sine_points(uv[mask], self.config.d_model))
         full = feats.new_zeros(*mask.shape, feats.shape[-1])
         full[mask] = feats
         return full
@@ -125,21 +162,23 @@ class Scanet(nn.Module):
         f_assembly = self._branch(
             batch["render"].float() / 255.0, batch["shape_after"], batch, code
         )
-        diff = self.difference(torch.cat([f_manual, f_assembly], 1))
+        both = torch.cat([f_manual, f_assembly], 1)
+        diff = self.difference(both)
         b, d, h, w = diff.shape
         memory = diff.flatten(2).transpose(1, 2) + sine_positions(h, w, d, diff.device)
         for layer in self.encoder:
             memory = layer(memory)
-        x = self._queries(batch)
+        x = self._queries(batch, both)
         pad = ~batch["part_mask"]
         outputs = []
         for layer in self.decoder:
             x = layer(x, memory, tgt_key_padding_mask=pad)
-            outputs.append(self._heads(self.decoder_norm(x)))
+            outputs.append(self._heads(self.decoder_norm(x), batch["predicted_bins"]))
         return outputs
 
-    def _heads(self, x: torch.Tensor) -> dict:
-        pos = self.position_head(x).reshape(*x.shape[:2], 3, GRID)
+    def _heads(self, x: torch.Tensor, bins: torch.Tensor) -> dict:
+        rel = self.position_head(x).reshape(*x.shape[:2], 3, 2 * GRID - 1)
+        pos = relative_to_absolute(rel, bins)
         return {
             "status": self.status_head(x),
             "rotation": self.rotation_head(x),

@@ -34,7 +34,7 @@ from .model import Scanet
 from .policy import PartHeads, best_position, correct_part
 
 CHECKPOINT_FORMAT = "legoeca-scanet"
-CHECKPOINT_VERSION = 1
+CHECKPOINT_VERSION = 2  # 2: reference points and the relative position head
 LOG_COLUMNS = (
     "epoch",
     "train_loss",

@@ -20,6 +20,7 @@ from __future__ import annotations
 import math
 from dataclasses import asdict, dataclass
 
+import numba
 import numpy as np
 
 from .errors import UserError
@@ -145,15 +146,27 @@ def add_noise(
     """The uint8 image with noise of the given model, sigma and mean added (same shape)."""
     if image.dtype != np.uint8:
         raise ValueError(f"add_noise expects a uint8 image, got {image.dtype}")
+    if model == "gaussian":
+        z = rng.standard_normal(image.shape, dtype=np.float32)
+        out = np.empty(image.shape, np.uint8)
+        _add_gaussian(np.ascontiguousarray(image).ravel(), z.ravel(), sigma, mean, out.ravel())
+        return out
     noise = rng.standard_normal(image.shape, dtype=np.float32) * np.float32(sigma)
     noise += np.float32(mean)
-    if model == "gaussian":
-        out = image.astype(np.float32) + noise
-        return np.clip(np.rint(out), 0, 255).astype(np.uint8)
     if model == "scanet-uint8":
         wrapped = np.mod(np.floor(noise), 256.0).astype(np.int16)  # the uint8 cast of the bug
         return np.clip(image.astype(np.int16) + wrapped, 0, 255).astype(np.uint8)
     raise ValueError(f"unknown noise model {model!r}")
+
+
+@numba.njit(cache=True, nogil=True)
+def _add_gaussian(image, z, sigma, mean, out):  # pragma: no cover - compiled
+    """out = clip(rint(image + (z * sigma + mean)), 0, 255) in float32, one pass: the same
+    float32 operations, in the same order, as the numpy expression it replaces."""
+    s, m = np.float32(sigma), np.float32(mean)
+    for i in range(image.size):
+        v = np.rint(np.float32(image[i]) + (z[i] * s + m))
+        out[i] = np.uint8(min(max(v, np.float32(0.0)), np.float32(255.0)))
 
 
 def apply_noise(

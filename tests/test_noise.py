@@ -98,3 +98,15 @@ def test_cli_bad_noise_is_exit_2_and_one_line(tmp_path):
     lines = [ln for ln in result.output.splitlines() if ln.strip()]
     assert len(lines) == 1 and lines[0].startswith("Error: --noise 'gaussian:sigma=abc'")
     assert not list(tmp_path.iterdir())
+
+
+@pytest.mark.parametrize("sigma, mean", [(0.0, 0.0), (3.3, 0.0), (40.0, -7.5), (180.0, 12.0)])
+def test_gaussian_equals_its_numpy_definition_bit_for_bit(sigma, mean):
+    """The compiled one-pass noise is the numpy expression: z * sigma + mean, added in
+    float32, rounded half to even, clipped to 0..255."""
+    img = np.random.default_rng(1).integers(0, 256, (37, 53, 3)).astype(np.uint8)
+    got = add_noise(img, np.random.default_rng(9), "gaussian", sigma, mean)
+    z = np.random.default_rng(9).standard_normal(img.shape, dtype=np.float32)
+    noise = z * np.float32(sigma) + np.float32(mean)
+    want = np.clip(np.rint(img.astype(np.float32) + noise), 0, 255).astype(np.uint8)
+    assert got.dtype == np.uint8 and np.array_equal(got, want)

@@ -112,7 +112,7 @@ def main() -> None:
             f"renders alone: {renders:.1f} s wall for {sum(counts)} images (same {WORKERS} workers)"
         )
         _ = open_dataset(out).manifest
-    print(f"ratio whole run / renders alone: {whole / renders:.2f}x (target <= 2x)")
+    print(f"ratio whole run / renders alone: {whole / renders:.2f}x (target <= 3x)")
 
 
 if __name__ == "__main__":

@@ -201,6 +201,34 @@ def test_one_batch_overfits(tiny_data, table):
     assert losses[-1] < losses[0] / 10, losses
 
 
+def test_pose_losses_cover_only_the_parts_whose_pose_is_wrong():
+    """Position CE reads position/both parts, rotation CE rotation/both parts, status CE all."""
+    b, p = 1, 4
+    status = torch.tensor([[0, 1, 2, 3]])
+    out = {k: torch.randn(b, p, 130) for k in "xyz"}
+    out["rotation"], out["status"] = torch.randn(b, p, 4), torch.randn(b, p, 4)
+    batch = {
+        "part_mask": torch.ones(b, p, dtype=torch.bool),
+        "status": status,
+        "position": torch.randint(0, 130, (b, p, 3)),
+        "rotation": torch.randint(0, 4, (b, p)),
+    }
+    config = ScanetConfig.from_dict(TINY)
+    base = scanet_loss([out], batch, config)
+    moved = dict(batch, position=batch["position"].clone(), rotation=batch["rotation"].clone())
+    moved["position"][0, [0, 2]] = (moved["position"][0, [0, 2]] + 7) % 130  # right position
+    moved["rotation"][0, [0, 1]] = (moved["rotation"][0, [0, 1]] + 1) % 4  # right yaw
+    for key in ("position", "rotation", "status"):
+        torch.testing.assert_close(scanet_loss([out], moved, config)[key], base[key])
+    changed = dict(batch, position=batch["position"].clone())
+    changed["position"][0, 1] = (changed["position"][0, 1] + 7) % 130  # a wrong position
+    assert not torch.equal(scanet_loss([out], changed, config)["position"], base["position"])
+    none_wrong = dict(batch, status=torch.zeros_like(status))
+    terms = scanet_loss([out], none_wrong, config)
+    assert float(terms["position"]) == 0.0 and float(terms["rotation"]) == 0.0
+    assert torch.isfinite(terms["loss"])
+
+
 def test_padding_is_masked(table):
     torch.manual_seed(1)
     config = ScanetConfig.from_dict(TINY)

@@ -1,23 +1,41 @@
 """SCANet's loss (docs/SCANET.md): alpha * CE(x + y + z) + beta * CE(yaw) + gamma * CE(status),
-over real parts only, on every decoder layer's heads, averaged over the layers."""
+on every decoder layer's heads, averaged over the layers. The status term covers every real
+part; the position term the parts whose position is wrong (status position or both) and the
+rotation term those whose yaw is wrong (rotation or both): the policy reads a pose head only
+when the status says that part of the pose is wrong, so that is the question each head learns."""
 
 from __future__ import annotations
 
 import torch
 import torch.nn.functional as F
 
+from legoeca.assembly import STATUSES
+
 from .config import ScanetConfig
+
+POSITION_WRONG = tuple(STATUSES.index(s) for s in ("position", "both"))
+ROTATION_WRONG = tuple(STATUSES.index(s) for s in ("rotation", "both"))
+
+
+def _ce(logits: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+    """Mean cross-entropy over the rows given; 0 (still in the graph) when there are none."""
+    if len(target) == 0:
+        return logits.float().sum() * 0.0
+    return F.cross_entropy(logits.float(), target)
 
 
 def layer_loss(out: dict, batch: dict, config: ScanetConfig) -> dict[str, torch.Tensor]:
-    """The three terms of one decoder layer (means over the real parts of the batch)."""
+    """The three terms of one decoder layer (means over the parts each one covers)."""
     m = batch["part_mask"]
-    pos = batch["position"][m]
-    position = sum(F.cross_entropy(out[axis][m].float(), pos[:, i]) for i, axis in enumerate("xyz"))
-    rotation = F.cross_entropy(out["rotation"][m].float(), batch["rotation"][m])
-    status = F.cross_entropy(out["status"][m].float(), batch["status"][m])
-    total = config.alpha * position + config.beta * rotation + config.gamma * status
-    return {"loss": total, "position": position, "rotation": rotation, "status": status}
+    status = batch["status"]
+    pos_m = m & ((status == POSITION_WRONG[0]) | (status == POSITION_WRONG[1]))
+    rot_m = m & ((status == ROTATION_WRONG[0]) | (status == ROTATION_WRONG[1]))
+    pos = batch["position"][pos_m]
+    position = sum(_ce(out[axis][pos_m], pos[:, i]) for i, axis in enumerate("xyz"))
+    rotation = _ce(out["rotation"][rot_m], batch["rotation"][rot_m])
+    status_loss = _ce(out["status"][m], status[m])
+    total = config.alpha * position + config.beta * rotation + config.gamma * status_loss
+    return {"loss": total, "position": position, "rotation": rotation, "status": status_loss}
 
 
 def scanet_loss(outputs: list[dict], batch: dict, config: ScanetConfig) -> dict[str, torch.Tensor]:

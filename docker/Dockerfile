@@ -17,7 +17,9 @@ RUN useradd --create-home --uid 1000 legoeca
 
 # the CPU build of torch comes from PyTorch's index (override it for a mirror)
 ARG TORCH_INDEX=https://download.pytorch.org/whl/cpu
-ENV VIRTUAL_ENV=/opt/venv PATH=/opt/venv/bin:$PATH PIP_NO_CACHE_DIR=1 PYOPENGL_PLATFORM=osmesa
+# Dask workers started from this image run without the sampling profiler (docs/CLUSTER.md)
+ENV VIRTUAL_ENV=/opt/venv PATH=/opt/venv/bin:$PATH PIP_NO_CACHE_DIR=1 PYOPENGL_PLATFORM=osmesa \
+    DASK_DISTRIBUTED__WORKER__PROFILE__ENABLED=False
 WORKDIR /opt/legoeca
 COPY docker/requirements.txt /opt/legoeca/docker/requirements.txt
 RUN python -m venv /opt/venv \

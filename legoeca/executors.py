@@ -25,10 +25,12 @@ the Dask kinds, and its absence is a one-line `UserError` naming the extra.
 from __future__ import annotations
 
 import contextlib
+import ctypes
 import importlib
 import itertools
 import logging
 import multiprocessing
+import os
 import uuid
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
@@ -213,8 +215,34 @@ class DaskExecutor:
             self.client.cancel([f for f in live if not f.done()])
 
 
+# glibc's mallopt parameters, and the values its own dynamic rule settles at on 64-bit
+M_TRIM_THRESHOLD, M_MMAP_THRESHOLD = -1, -3
+MMAP_THRESHOLD_MAX = 32 << 20
+TRIM_THRESHOLD = 2 * MMAP_THRESHOLD_MAX
+
+
+def restore_malloc_thresholds() -> bool:
+    """Undo ``MALLOC_TRIM_THRESHOLD_`` in this process, if it is set (True if it was).
+
+    Dask's nanny starts every worker with ``MALLOC_TRIM_THRESHOLD_=65536``. Setting it also
+    turns off glibc's dynamic mmap threshold, so each array over 128 KiB is a fresh mmap whose
+    pages fault in again and are unmapped when freed. A step allocates and frees arrays of
+    1-12 MB by the hundred, and that made a task about 30 % slower (docs/CLUSTER.md). This sets
+    both thresholds to the values glibc's dynamic rule reaches by itself."""
+    if "MALLOC_TRIM_THRESHOLD_" not in os.environ:
+        return False
+    try:
+        mallopt = ctypes.CDLL("libc.so.6").mallopt
+    except (OSError, AttributeError):  # not glibc: the variable means nothing there
+        return False
+    mallopt(M_MMAP_THRESHOLD, MMAP_THRESHOLD_MAX)
+    mallopt(M_TRIM_THRESHOLD, TRIM_THRESHOLD)
+    return True
+
+
 def _on_worker(fn: Callable[..., Any], *args: Any) -> Any:
     """Run one task on a Dask worker; an exception comes back with the worker's address."""
+    restore_malloc_thresholds()
     try:
         return fn(*args)
     except Exception as exc:
@@ -268,7 +296,11 @@ def open_executor(config: ExecutorConfig) -> Iterator[LocalExecutor | DaskExecut
         finally:
             client.close()
         return
-    settings = {"distributed.scheduler.allowed-failures": config.retries}
+    settings = {
+        "distributed.scheduler.allowed-failures": config.retries,
+        # the workers' sampling profiler (every 10 ms) cost 16 % of a run (docs/CLUSTER.md)
+        "distributed.worker.profile.enabled": False,
+    }
     with (
         dask.config.set(settings),
         distributed.LocalCluster(

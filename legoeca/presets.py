@@ -39,15 +39,17 @@ class Preset:
         )
 
 
+# rates from `legoeca generate --preset paper --manuals 16 --shard-size 4 --workers 2` on the
+# reference machine (docs/SHARDS.md, Presets)
 PRESETS = {
     "paper": Preset(
         name="paper",
         manuals=1429,
-        noise="gaussian:sigma=100-180,copies=COPIES",
+        noise="gaussian:sigma=100-180,copies=9",
         target_examples=120_000,
-        examples_per_manual=0.0,
-        cpu_seconds_per_manual=0.0,
-        bytes_per_example=0.0,
+        examples_per_manual=84.3,
+        cpu_seconds_per_manual=24.8,
+        bytes_per_example=36_700.0,
     ),
 }
 

@@ -273,3 +273,29 @@ def test_shard_slice_options_are_checked(tmp_path):
     with pytest.raises(UserError, match="--shard-index 2 --shard-count 2"):
         run_generate(tiny(), tmp_path, progress=False, shard_index=2, shard_count=2)
     shutil.rmtree(tmp_path, ignore_errors=True)
+
+
+def test_dask_local_workers_run_without_profiler_and_trimmed_malloc():
+    """The two Dask worker defaults that slowed tasks (docs/CLUSTER.md): the sampling
+    profiler is off in a dask-local cluster, and a task undoes the nanny's
+    MALLOC_TRIM_THRESHOLD_ (glibc)."""
+    import dask
+
+    def probe():
+        return (
+            dask.config.get("distributed.worker.profile.enabled"),
+            "MALLOC_TRIM_THRESHOLD_" in os.environ,
+            executors.restore_malloc_thresholds(),
+        )
+
+    with open_executor(ExecutorConfig("dask-local", workers=1)) as pool:
+        (_, (profiling, trimmed, restored)), *_ = pool.client.run(probe).items()
+    assert profiling is False
+    assert trimmed and restored == sys.platform.startswith("linux")
+
+
+def test_restore_malloc_thresholds_only_acts_when_the_variable_is_set(monkeypatch):
+    monkeypatch.delenv("MALLOC_TRIM_THRESHOLD_", raising=False)
+    assert executors.restore_malloc_thresholds() is False
+    monkeypatch.setenv("MALLOC_TRIM_THRESHOLD_", "65536")
+    assert executors.restore_malloc_thresholds() is sys.platform.startswith("linux")

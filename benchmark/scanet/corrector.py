@@ -78,7 +78,9 @@ class ScanetCorrector:
             predicted=[p.pose for p in view.parts],
         )
         batch = {k: v.to(self.device) for k, v in collate([item]).items()}
-        with torch.no_grad():
+        # NNPACK cannot start inside the sandbox (it reads the CPU topology the seal hides) and
+        # would warn on every convolution; torch falls back to its other CPU convolution kernels
+        with torch.no_grad(), torch.backends.nnpack.flags(enabled=False):
             last = self.model(batch)[-1]
         probs = {k: v[0].float().softmax(-1).cpu().numpy() for k, v in last.items()}
         heads = [

@@ -28,8 +28,8 @@ def layer_loss(out: dict, batch: dict, config: ScanetConfig) -> dict[str, torch.
     """The three terms of one decoder layer (means over the parts each one covers)."""
     m = batch["part_mask"]
     status = batch["status"]
-    pos_m = m & ((status == POSITION_WRONG[0]) | (status == POSITION_WRONG[1]))
-    rot_m = m & ((status == ROTATION_WRONG[0]) | (status == ROTATION_WRONG[1]))
+    pos_m = m & torch.isin(status, torch.tensor(POSITION_WRONG, device=status.device))
+    rot_m = m & torch.isin(status, torch.tensor(ROTATION_WRONG, device=status.device))
     pos = batch["position"][pos_m]
     position = sum(_ce(out[axis][pos_m], pos[:, i]) for i, axis in enumerate("xyz"))
     rotation = _ce(out["rotation"][rot_m], batch["rotation"][rot_m])

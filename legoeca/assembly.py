@@ -8,6 +8,7 @@ docs/CONVENTIONS.md §5.
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass
 
 import numpy as np
@@ -201,6 +202,14 @@ class Assembly:
     def free_antistuds(self) -> np.ndarray:
         """Free anti-studs (M, 3) as (half studs, plates, half studs), sorted."""
         return np.array(sorted(self._free_sets()[1]), dtype=np.int32).reshape(-1, 3)
+
+    def free_points(self) -> tuple[np.ndarray, np.ndarray]:
+        """Free studs and free anti-studs, (M, 3) int32 each, in no particular order: for
+        callers that sort or count what they derive from them (the cheap way to read them)."""
+        return tuple(  # type: ignore[return-value]
+            np.fromiter(itertools.chain.from_iterable(s), np.int32, 3 * len(s)).reshape(-1, 3)
+            for s in self._free_sets()
+        )
 
     # ------------------------------------------------------------------ validity
     def check(self, part_id: str, pose: Pose) -> str | None:

@@ -73,3 +73,103 @@ def test_compiled_scoring_equals_numpy_bit_for_bit():
     want = _numpy_scores(points, rows, poses, table, depth_map, proj, 6.0)
     assert np.array_equal(got.view(np.uint32), want.view(np.uint32))
     assert (got != 0).mean() > 0.9  # the poses do read evidence
+
+
+def _unique_rows_definition(shape, part, yaws):
+    """Connection candidates as first written: `np.unique(rows, axis=0)` of sorted free points."""
+    free_s, free_a = shape.free_studs(), shape.free_antistuds()
+    rows = []
+    for yaw in yaws:
+        anti, stud = part.antistuds_at(yaw).astype(np.int32), part.studs_at(yaw).astype(np.int32)
+        for free, own in ((free_s, anti), (free_a, stud)):
+            if len(free) and len(own):
+                t = (free[:, None, :] - own[None, :, :]).reshape(-1, 3)
+                rows.append(np.column_stack([t, np.full(len(t), yaw, np.int32)]))
+    poses, votes = np.unique(np.concatenate(rows), axis=0, return_counts=True)
+    keep = poses[:, 1] >= 0
+    return poses[keep], votes[keep]
+
+
+def test_connection_candidates_equal_unique_rows():
+    """The int64-key unique gives the rows, order and vote counts of a row-wise unique, on
+    shapes of every size along real manuals (negative translations included)."""
+    from legoeca.assemblers.lifting import _key_rows, _row_keys, connection_candidates
+    from legoeca.assembly import Assembly
+    from legoeca.manual import ManualConfig, generate_manual
+
+    t = np.array([[-32768, -5, 32767], [0, 0, 0], [-1, 7, -2]], np.int32)
+    assert np.array_equal(_key_rows(_row_keys(t, 3)), np.column_stack([t, np.full(3, 3)]))
+    checked = 0
+    for seed in (0, 1):
+        m = generate_manual(seed, ManualConfig(min_steps=6, max_steps=8))
+        shape = Assembly()
+        for step in m.steps:
+            studs, anti = shape.free_points()
+            assert set(map(tuple, studs.tolist())) == set(map(tuple, shape.free_studs().tolist()))
+            assert set(map(tuple, anti.tolist())) == set(
+                map(tuple, shape.free_antistuds().tolist())
+            )
+            for p in step.parts:
+                part = shape.catalog[p.part_id]
+                if len(shape):
+                    got = connection_candidates(shape, part, part.distinct_yaws)
+                    want = _unique_rows_definition(shape, part, part.distinct_yaws)
+                    assert np.array_equal(got[0], want[0]) and np.array_equal(got[1], want[1])
+                    assert got[0].dtype == np.int32
+                    checked += 1
+            for p in step.parts:
+                shape.add(p, check=False)
+    assert checked > 10
+
+
+def _numpy_levels(ev, color_code, levels):
+    """The ROI rows of `Evidence.score_maps` as first written: one numpy pass per operation."""
+    from legoeca.assemblers.evidence import LEVELS
+    from legoeca.colors import rgb
+
+    c = np.array(rgb(color_code), np.float32) * 255.0
+    r0, r1, c0, c1 = ev.roi
+    ch = ev.changed[r0:r1, c0:c1]
+    weight = 2.0 * ch + (1.0 - ch) * ev.before_fg[r0:r1, c0:c1]
+    img = ev.image[r0:r1, c0:c1]
+    sq = np.einsum("hwc,hwc->hw", img, img)
+    dot = img @ c
+    cc = float(c @ c)
+    inv = np.float32(-1.0 / (2.0 * ev.tau_color * ev.tau_color))
+    out = np.full((len(LEVELS), *sq.shape), -1.0, np.float32)
+    m = np.empty_like(sq)
+    for i, k in enumerate(LEVELS):
+        if i in levels:
+            np.multiply(dot, np.float32(2.0 * k), out=m)
+            np.subtract(sq, m, out=m)
+            m += np.float32(k * k * cc)
+            m *= inv
+            np.exp(m, out=m)
+            np.multiply(m, weight, out=out[i])
+            out[i] -= np.float32(1.0)
+    return out
+
+
+@pytest.mark.parametrize("levels", [None, [0], [3, 4, 9], [10, 2, 5, 6]])
+def test_score_maps_equal_the_numpy_passes_bit_for_bit(levels):
+    from legoeca.assemblers.evidence import LEVELS, Before, Evidence
+
+    rng = np.random.default_rng(11)
+    h, w = 90, 120
+    before = np.full((h, w, 3), 255, np.uint8)
+    before[30:70, 20:60] = (200, 40, 30)
+    image = before.copy()
+    image[10:50, 50:100] = (30, 90, 200)
+    image = np.clip(image + rng.normal(0, 25, image.shape), 0, 255).round().astype(np.uint8)
+    depth = np.where(before[..., 0] < 255, 500.0, 0.0).astype(np.float32)
+    ev = Evidence.build(image, Before.of(before, depth, (w, h)), 0.0, 40, 24, None, 12, 8)
+    r0, r1, c0, c1 = ev.roi
+    assert r1 - r0 > 20 and c1 - c0 > 20
+    for color in (1, 4, 14, 71):
+        got = ev.score_maps(color, levels).reshape(len(LEVELS), h + 2, w + 2)
+        want = _numpy_levels(ev, color, set(range(len(LEVELS)) if levels is None else levels))
+        roi = got[:, 1:-1, 1:-1][:, r0:r1, c0:c1]
+        assert np.array_equal(roi.view(np.uint32), want.view(np.uint32))
+        outside = np.ones((len(LEVELS), h + 2, w + 2), bool)
+        outside[:, 1 + r0 : 1 + r1, 1 + c0 : 1 + c1] = False
+        assert (got[outside] == -1.0).all()

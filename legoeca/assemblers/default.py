@@ -91,8 +91,9 @@ class DefaultAssembler:
     def assemble(self, step: StepInput) -> list[Pose]:
         """One pose per entry of `step.parts`, in that order."""
         ctx = self._context(step)
-        rows, valid = self._greedy(ctx)
-        if len(rows) > 1 and self.config.refine_rounds:
+        refine = len(step.parts) > 1 and self.config.refine_rounds > 0
+        rows, valid = self._greedy(ctx, keep_maps=refine)
+        if refine:
             rows = self._refine(ctx, rows, valid)
         return [Pose.from_half(*(int(v) for v in r)) for r in rows]
 
@@ -135,12 +136,13 @@ class DefaultAssembler:
                 used.update(np.unique(self._template(part, yaw, step.camera)[1]).tolist())
         return sorted(used)
 
-    def _greedy(self, ctx: _Step) -> tuple[list[np.ndarray], list[bool]]:
+    def _greedy(self, ctx: _Step, keep_maps: bool) -> tuple[list[np.ndarray], list[bool]]:
         """Place parts one at a time, the best-scoring part type first; a placed part's pixels
-        stop counting for later parts of its colour."""
+        stop counting for later parts of its colour. `keep_maps`: leave `ctx.maps` as they
+        are (the refinement reads them after); otherwise the tables are changed in place."""
         parts = ctx.step.parts
-        maps = dict(ctx.maps)  # a colour's table is copied before a placed part changes it
-        copied: set[int] = set()
+        maps = dict(ctx.maps)  # if kept, a colour's table is copied before a part changes it
+        copied: set[int] = set() if keep_maps else set(maps)
         hits: dict[int, list[np.ndarray]] = {c: [] for c in maps}
         depth = ctx.depth.copy()
         shape = ctx.step.shape.copy()

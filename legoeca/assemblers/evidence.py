@@ -11,6 +11,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
+import numba
 import numpy as np
 from PIL import Image
 from scipy.ndimage import gaussian_laplace
@@ -179,21 +180,44 @@ class Evidence:
         dot = img @ c
         cc = float(c @ c)
         inv = np.float32(-1.0 / (2.0 * self.tau_color * self.tau_color))
-        m = np.empty_like(sq)
-        todo = set(range(len(LEVELS)) if levels is None else levels)
-        for i, k in enumerate(LEVELS):
-            if i not in todo:
-                out[i, r0:r1, c0:c1] = -1.0
-                continue
-            np.multiply(dot, np.float32(2.0 * k), out=m)
-            np.subtract(sq, m, out=m)
-            m += np.float32(k * k * cc)
-            m *= inv
+        todo = sorted(set(range(len(LEVELS)) if levels is None else levels))
+        for i in set(range(len(LEVELS))) - set(todo):
+            out[i, r0:r1, c0:c1] = -1.0
+        if todo:
+            # m = exp((|I|^2 - 2k I.c + k^2 |c|^2) inv), evidence = m weight - 1: the
+            # exponent and the product are compiled, the exp is numpy's own
+            k = LEVELS[todo]
+            two_k, kk_cc = (2.0 * k).astype(np.float32), (k * k * cc).astype(np.float32)
+            m = _exponents(sq, dot, two_k, kk_cc, inv)
             np.exp(m, out=m)
-            level = out[i, r0:r1, c0:c1]
-            np.multiply(m, weight, out=level)
-            level -= np.float32(1.0)
+            _times_weight_minus_one(m, weight, out[:, r0:r1, c0:c1], np.array(todo, np.int64))
         return padded.reshape(len(LEVELS), -1)
+
+
+@numba.njit(cache=True, nogil=True)
+def _exponents(sq, dot, two_k, kk_cc, inv):  # pragma: no cover - compiled
+    """(L, h, w) float32: ((sq - dot 2k) + k^2 cc) inv for each level, rounded to float32
+    after each operation as the numpy expression is."""
+    h, w = sq.shape
+    out = np.empty((len(two_k), h, w), np.float32)
+    for i in range(len(two_k)):
+        a, b = two_k[i], kk_cc[i]
+        for y in range(h):
+            for x in range(w):
+                out[i, y, x] = ((sq[y, x] - dot[y, x] * a) + b) * inv
+    return out
+
+
+@numba.njit(cache=True, nogil=True)
+def _times_weight_minus_one(m, weight, out, rows):  # pragma: no cover - compiled
+    """out[rows[i]] = m[i] weight - 1 (float32)."""
+    h, w = weight.shape
+    one = np.float32(1.0)
+    for i in range(len(rows)):
+        r = rows[i]
+        for y in range(h):
+            for x in range(w):
+                out[r, y, x] = m[i, y, x] * weight[y, x] - one
 
 
 def noise_sigma(
@@ -219,32 +243,40 @@ def _percentile(
     """`np.percentile(|image - before|[mask], q)` (float32, linear interpolation)."""
     if not whole:
         return np.percentile(np.abs(image[mask] - before[mask]), q)
-    # |residual| as bytes, 255 outside the mask: below 255 a count sees the masked pixels only
-    r = np.where(mask[..., None], np.abs(image - before).astype(np.uint8), np.uint8(255))
+    # the masked |residual|s are whole numbers 0..255: their order statistics come from counts
+    cum = np.cumsum(_residual_counts(image, before, mask))
     n = 3 * int(np.count_nonzero(mask))
     # numpy's "linear" method: the virtual index (n - 1) q / 100 between two order statistics
     virtual = (n - 1) * (q / 100)
     lo = min(int(np.floor(virtual)), n - 1)
     hi = min(lo + 1, n - 1)
     t = virtual - lo if virtual < n - 1 else 0.0
-    a = _order_statistic(r, lo)
-    b = a if np.count_nonzero(r <= a) > hi or a == 255 else _order_statistic(r, hi, a)
+    a = _order_statistic(cum, lo)
+    b = a if a == 255 or cum[a] > hi else _order_statistic(cum, hi)
     a, b = np.float32(a), np.float32(b)
     diff = b - a
     return b - diff * (1 - t) if t >= 0.5 else a + diff * t
 
 
-def _order_statistic(r: np.ndarray, i: int, low: int = 0) -> int:
-    """The i-th smallest (from 0) value of the bytes `r` below 255 (255 if there are not
-    more than i of them), by bisection on counts; `low`: a known lower bound."""
-    lo, hi = low, 255
-    while lo < hi:
-        mid = (lo + hi) // 2
-        if np.count_nonzero(r <= mid) > i:
-            hi = mid
-        else:
-            lo = mid + 1
-    return lo
+def _order_statistic(cum: np.ndarray, i: int) -> int:
+    """The i-th smallest (from 0) residual, given `cum[v]`, the count of residuals <= v; 255
+    when no more than i of them lie below 255 (a residual of 255 is read as 255 either way)."""
+    v = int(np.searchsorted(cum[:255], i, side="right"))
+    return min(v, 255)
+
+
+@numba.njit(cache=True, nogil=True)
+def _residual_counts(image, before, mask):  # pragma: no cover - compiled
+    """How many masked (pixel, channel) pairs have each byte value of |image - before| (the
+    float32 difference truncated to a byte, as `astype(np.uint8)`), (256,) int64."""
+    counts = np.zeros(256, np.int64)
+    h, w, c = image.shape
+    for y in range(h):
+        for x in range(w):
+            if mask[y, x]:
+                for k in range(c):
+                    counts[np.uint8(abs(image[y, x, k] - before[y, x, k]))] += 1
+    return counts
 
 
 def _roi(mask: np.ndarray, margin: int) -> tuple[int, int, int, int]:

@@ -21,21 +21,47 @@ from .templates import HALF_UNITS_LDU, Projection
 def connection_candidates(
     shape: Assembly, part: Part, yaws: list[int]
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Unique translations (C, 4) of (hx, y, hz, yaw) that mate a connection point of `part`
-    with a free one of `shape`, and the number of pairings that vote for each (C,)."""
-    free_s, free_a = shape.free_studs(), shape.free_antistuds()
-    rows = []
+    """Unique translations (C, 4) of (hx, y, hz, yaw), sorted, that mate a connection point of
+    `part` with a free one of `shape`, and the number of pairings that vote for each (C,)."""
+    free_s, free_a = shape.free_points()
+    keys = []
     for yaw in yaws:
         anti, stud = part.antistuds_at(yaw).astype(np.int32), part.studs_at(yaw).astype(np.int32)
         for free, own in ((free_s, anti), (free_a, stud)):
             if len(free) and len(own):
                 t = (free[:, None, :] - own[None, :, :]).reshape(-1, 3)
-                rows.append(np.column_stack([t, np.full(len(t), yaw, np.int32)]))
-    if not rows:
+                keys.append(_row_keys(t, yaw))
+    if not keys:
         return np.zeros((0, 4), np.int32), np.zeros(0, np.int64)
-    poses, votes = np.unique(np.concatenate(rows), axis=0, return_counts=True)
+    unique, votes = np.unique(np.concatenate(keys), return_counts=True)
+    poses = _key_rows(unique)
     keep = poses[:, 1] >= 0
     return poses[keep], votes[keep]
+
+
+# A pose row as one int64 whose order is the rows' lexicographic order: 16 bits for each
+# coordinate (offset to be non-negative) and 8 for the yaw, so a 1-D unique does the work of
+# `np.unique(rows, axis=0)` (the same rows, order and counts) at a tenth of the cost.
+_OFFSET = 1 << 15
+
+
+def _row_keys(t: np.ndarray, yaw: int) -> np.ndarray:
+    """Keys of the rows (t[i], yaw) for translations t (N, 3) within +-2^15."""
+    k = t.astype(np.int64) + _OFFSET
+    return (k[:, 0] << 40) | (k[:, 1] << 24) | (k[:, 2] << 8) | np.int64(yaw)
+
+
+def _key_rows(keys: np.ndarray) -> np.ndarray:
+    """The (N, 4) int32 rows of `_row_keys` keys."""
+    mask = np.int64(0xFFFF)
+    return np.column_stack(
+        [
+            (keys >> 40) - _OFFSET,
+            ((keys >> 24) & mask) - _OFFSET,
+            ((keys >> 8) & mask) - _OFFSET,
+            keys & np.int64(0xFF),
+        ]
+    ).astype(np.int32)
 
 
 def ground_candidates(

@@ -154,17 +154,20 @@ def generate_manual_records(
     with worker.timed("manual"):
         manual = generate_manual(seed, config.manual, cat)
     camera = manual.camera
-    with worker.timed("render"):
-        images = list(step_images(manual, renderer, cat))
+    # one image at a time: the renderer then still holds step k's frame when the assembler
+    # draws the shape before step k + 1 (the same scene), and answers without drawing it
+    images = step_images(manual, renderer, cat)
     shape = Assembly(cat)
     steps = []
     for k, step in enumerate(manual.steps):
+        with worker.timed("render"):
+            image = next(images)
         truth = step.parts
         listed = listed_parts(truth)
         n_copies = config.noise.sample_copies(copies_rng(seed, k))
         answers, noises = [], []
         for c in range(n_copies):
-            noisy, params = apply_noise(images[k], noise_rng(seed, k, c), config.noise)
+            noisy, params = apply_noise(image, noise_rng(seed, k, c), config.noise)
             with worker.timed("assemble"):
                 answers.append(assemble(worker, noisy, shape, listed, camera))
             noises.append(params)
@@ -177,7 +180,9 @@ def generate_manual_records(
         for c, labels in zip(keep, labelled, strict=True):
             pred = Prediction(worker, camera, shape, listed, answers[c])
             with worker.timed("render"):
-                render = pred.render()
+                # every pose exactly right: the render is the step's manual image, bit for bit
+                exact = answers[c] == tuple(p.pose for p in truth)
+                render = image.copy() if exact else pred.render()
                 crops = pred.part_images(crop=config.part_crop)
             with worker.timed("label"):
                 occ_after = pack_occupancy(pred.shape_after.grid)
@@ -198,7 +203,7 @@ def generate_manual_records(
         steps.append(
             StepRecord(
                 k,
-                images[k],
+                image,
                 list(truth),
                 [cat[p.part_id].spec.kind for p in truth],
                 before,

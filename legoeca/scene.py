@@ -25,8 +25,10 @@ def scene_items(placements: Iterable[Placement], catalog: Catalog | None = None)
 def step_images(manual: Manual, renderer, catalog: Catalog | None = None) -> Iterator[np.ndarray]:
     """The manual image of each step: the ground-truth model after that step.
 
-    docs/CONVENTIONS.md §5."""
+    docs/CONVENTIONS.md §5. Drawn with `reuse=True`: the renderer keeps the last few frames,
+    so an assembler that draws the shape before step k + 1 on the same renderer (that shape is
+    step k's model) gets it without drawing it again, if the images are taken one at a time."""
     placed: list[Placement] = []
     for step in manual.steps:
         placed.extend(step.parts)
-        yield renderer.render(scene_items(placed, catalog), manual.camera).color
+        yield renderer.render(scene_items(placed, catalog), manual.camera, reuse=True).color

@@ -4,6 +4,8 @@ Generates N manuals at the default scale (512² images, default assembler) with 
 re-renders exactly the images that dataset needs (step images, erroneous renders, part crops)
 with the same parallelism. Prints examples/s, bytes per example (total and per stored column),
 the time split per stage (summed over workers), and last the ratio whole run / renders alone.
+Both are timed `PERF_ROUNDS` times (default 2), alternating, and the ratio is of the fastest of
+each: on a shared machine one round of either can come out 30 % slow.
 """
 
 from __future__ import annotations
@@ -23,6 +25,7 @@ from legoeca.shards import open_dataset, shard_examples
 
 N = int(os.environ.get("PERF_MANUALS", 8))
 WORKERS = int(os.environ.get("PERF_WORKERS", 2))
+ROUNDS = int(os.environ.get("PERF_ROUNDS", 2))
 
 
 def render_shard(path: str, crop: int, backend: str | None) -> int:
@@ -76,18 +79,22 @@ def main() -> None:
     backend = select_backend(None)
     shard = max(1, N // (2 * WORKERS))  # a few shards per worker, so the load balances
     config = GenerateConfig(manuals=N, seed=0, shard_size=shard, workers=WORKERS, backend=backend)
+    wholes, renders = [], []
     with tempfile.TemporaryDirectory() as tmp:
-        out = Path(tmp) / "ds"
-        t0 = time.perf_counter()
-        summary = run_generate(config, out, progress=False, log=lambda m: None)
-        whole = time.perf_counter() - t0
-        files = sorted(out.glob("shard-*.h5"))
+        for r in range(ROUNDS):
+            out = Path(tmp) / f"ds-{r}"
+            t0 = time.perf_counter()
+            summary = run_generate(config, out, progress=False, log=lambda m: None)
+            wholes.append(time.perf_counter() - t0)
+            files = sorted(out.glob("shard-*.h5"))
+            t0 = time.perf_counter()
+            counts = Parallel(n_jobs=WORKERS, backend="loky")(
+                delayed(render_shard)(str(p), config.part_crop, backend) for p in files
+            )
+            renders.append(time.perf_counter() - t0)
+            print(f"round {r + 1}: whole run {wholes[-1]:.1f} s, renders alone {renders[-1]:.1f} s")
+        whole, render = min(wholes), min(renders)
         total_bytes = sum(p.stat().st_size for p in files)
-        t0 = time.perf_counter()
-        counts = Parallel(n_jobs=WORKERS, backend="loky")(
-            delayed(render_shard)(str(p), config.part_crop, backend) for p in files
-        )
-        renders = time.perf_counter() - t0
         ex = summary.examples
         print(
             f"{N} manuals, {summary.steps} steps, {ex} examples, {WORKERS} workers, "
@@ -95,7 +102,7 @@ def main() -> None:
             f"{config.part_crop}²"
         )
         print(summary.format())
-        print(f"whole run: {whole:.1f} s wall, {ex / whole:.2f} examples/s")
+        print(f"whole run: {whole:.1f} s wall (fastest of {ROUNDS}), {ex / whole:.2f} examples/s")
         print(
             f"bytes per example: {total_bytes / ex / 1024:.1f} KiB "
             f"({total_bytes / 2**20:.1f} MiB in {len(files)} shards)"
@@ -107,12 +114,13 @@ def main() -> None:
             f"{k} {v:.1f} s ({100 * v / busy:.0f}%)"
             for k, v in sorted(summary.timings.items(), key=lambda kv: -kv[1])
         )
-        print(f"time split (summed over workers): {split}")
+        print(f"time split of the last round (summed over workers): {split}")
         print(
-            f"renders alone: {renders:.1f} s wall for {sum(counts)} images (same {WORKERS} workers)"
+            f"renders alone: {render:.1f} s wall for {sum(counts)} images (same {WORKERS} workers, "
+            f"fastest of {ROUNDS})"
         )
         _ = open_dataset(out).manifest
-    print(f"ratio whole run / renders alone: {whole / renders:.2f}x (target <= 3x)")
+    print(f"ratio whole run / renders alone: {whole / render:.2f}x (target <= 3x)")
 
 
 if __name__ == "__main__":

@@ -309,3 +309,53 @@ def test_cli_validate_show_and_errors(reference, tmp_path):
     ]
     r = runner.invoke(main, ["generate", "--out", str(tmp_path / "x"), "--steps", "9-2"])
     assert r.exit_code == 2 and "--steps" in r.output
+
+
+def test_no_scene_is_drawn_twice_for_one_manual(monkeypatch):
+    """The assembler's shape before step k + 1 is step k's manual image, and an all-correct
+    answer's render is the step's image: the renderer answers both from the frame it keeps
+    (`reuse`), so generation draws no multi-part scene twice, with the same records."""
+    from legoeca.render import Renderer
+    from legoeca.render.renderer import _scene_key
+
+    config = tiny(assembler="default", manual=ManualConfig(min_steps=4, max_steps=5, image_size=96))
+    want = generate_manual_records(config, 0)
+    drawn: list = []
+    draw = Renderer._draw
+
+    def spy(self, items, camera, *flags):
+        if len(items) > 1:
+            drawn.append(_scene_key(items, camera))
+        return draw(self, items, camera, *flags)
+
+    monkeypatch.setattr(Renderer, "_draw", spy)
+    got = generate_manual_records(config, 0)
+    steps = len(got.steps)
+    assert len(drawn) == len(set(drawn))
+    # each step image once, and at most one erroneous render per kept example
+    assert len(drawn) <= steps + sum(len(s.examples) for s in got.steps)
+    assert [s.image.tobytes() for s in got.steps] == [s.image.tobytes() for s in want.steps]
+    assert [[e.render.tobytes() for e in s.examples] for s in got.steps] == [
+        [e.render.tobytes() for e in s.examples] for s in want.steps
+    ]
+
+
+def test_an_exact_answer_renders_as_the_manual_image():
+    """Generation stores the step image as the render of an answer whose poses are exactly the
+    truth's: drawing that answer gives the same bytes."""
+    from legoeca.assembly import Assembly
+    from legoeca.generate import open_worker
+    from legoeca.scene import step_images
+    from legoeca.step import Prediction, listed_parts
+
+    config = tiny(manual=ManualConfig(min_steps=3, max_steps=4, image_size=96))
+    manual = generate_manual(5, config.manual)
+    with open_worker(config) as w:
+        shape = Assembly(w.catalog)
+        for step, image in zip(manual.steps, step_images(manual, w.renderer), strict=True):
+            truth = step.parts
+            poses = tuple(p.pose for p in truth)
+            pred = Prediction(w, manual.camera, shape, listed_parts(truth), poses)
+            assert pred.render().tobytes() == image.tobytes()
+            for p in truth:
+                shape.add(p, check=False)

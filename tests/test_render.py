@@ -133,6 +133,37 @@ def test_deterministic(renderer, scene):
         assert getattr(first, name).tobytes() == getattr(second, name).tobytes(), name
 
 
+def test_reuse_answers_a_remembered_scene_with_the_same_bytes(renderer, scene, monkeypatch):
+    """`reuse=True` draws a scene once and answers the same items and camera again with
+    copies of that frame; any change of mesh, pose, colour, order or camera draws anew."""
+    from legoeca.render.renderer import REMEMBERED
+
+    items, cam = scene
+    fresh = renderer.render(items, cam)
+    drawn = []
+    draw = renderer._draw
+    monkeypatch.setattr(renderer, "_draw", lambda *a: drawn.append(len(a[0])) or draw(*a))
+    first = renderer.render(items, cam, reuse=True)
+    assert drawn == [3]
+    first.color[:] = 0  # the caller's arrays are its own
+    again = renderer.render(items, cam, color=True, masks=False, depth=True, reuse=True)
+    assert drawn == [3] and again.masks is None
+    assert again.color.tobytes() == fresh.color.tobytes()
+    assert again.depth.tobytes() == fresh.depth.tobytes()
+    moved = [items[0], RenderItem(items[1].mesh, pose(61, 0, 0, yaw=90), GREEN), items[2]]
+    recoloured = [items[0], RenderItem(items[1].mesh, items[1].transform, BLUE), items[2]]
+    other_mesh = [items[0], RenderItem(brick(), items[1].transform, GREEN), items[2]]
+    for variant in (moved, recoloured, other_mesh, items[::-1], items[:2]):
+        renderer.render(variant, cam, reuse=True)
+    renderer.render(items, cam)
+    assert drawn == [3, 3, 3, 3, 3, 2, 3]  # the plain render never looks at what is kept
+    assert len(renderer._remembered) == REMEMBERED  # only the last few are kept
+    renderer.render(items, cam, reuse=True)  # pushed out by the five variants: drawn again
+    assert drawn[-1] == 3 and len(drawn) == 8
+    assert renderer.render(items, cam, reuse=True).masks.tobytes() == fresh.masks.tobytes()
+    assert len(drawn) == 8
+
+
 def test_box_faces_are_shaded_apart(renderer):
     item = RenderItem(brick((40, 40, 40)), pose(), GREY)
     cam = fit([item])

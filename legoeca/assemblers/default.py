@@ -263,9 +263,8 @@ class DefaultAssembler:
 
         r = self._renderer_for(cam)
         rcam = replace(cam, width=r.width, height=r.height)
-        res = r.render(
-            scene_items(shape.placements, shape.catalog), rcam, color=True, masks=False, depth=True
-        )
+        items = scene_items(shape.placements, shape.catalog)
+        res = r.render(items, rcam, color=True, masks=False, depth=True, reuse=True)
         before = Before.of(res.color, res.depth, size)
         self._last_before = (key, shape.catalog, before)
         return before

@@ -102,6 +102,7 @@ class Evidence:
     edges: np.ndarray | None  # (h, w) float32 in -1..1: +1 on drawn lines (None: not asked)
     tau_color: float
     roi: tuple[int, int, int, int]  # rows r0:r1, cols c0:c1 around the changed pixels
+    _terms: tuple | None = field(default=None, repr=False, compare=False)
 
     @classmethod
     def build(
@@ -151,6 +152,17 @@ class Evidence:
             _roi(changed > 0.5, roi_margin),
         )
 
+    def _roi_terms(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The image in the region of interest, its |I|^2 and the change weight there: the
+        same for every colour, so computed once."""
+        if self._terms is None:
+            r0, r1, c0, c1 = self.roi
+            ch = self.changed[r0:r1, c0:c1]
+            weight = 2.0 * ch + (1.0 - ch) * self.before_fg[r0:r1, c0:c1]
+            img = self.image[r0:r1, c0:c1]
+            self._terms = (img, np.einsum("hwc,hwc->hw", img, img), weight)
+        return self._terms
+
     def score_maps(self, color_code: int, levels: Sequence[int] | None = None) -> np.ndarray:
         """Evidence (len(LEVELS), (h + 2) * (w + 2)) in -1..1 that a new part of this LDraw
         colour, shaded to each brightness level, shows at each pixel, padded by a border of
@@ -171,12 +183,8 @@ class Evidence:
         out = padded[:, 1:-1, 1:-1]
         padded[:, :, 0], padded[:, :, -1], padded[:, 0], padded[:, -1] = -1.0, -1.0, -1.0, -1.0
         out[:, :r0], out[:, r1:], out[:, r0:r1, :c0], out[:, r0:r1, c1:] = -1.0, -1.0, -1.0, -1.0
-        ch = self.changed[r0:r1, c0:c1]
-        weight = 2.0 * ch + (1.0 - ch) * self.before_fg[r0:r1, c0:c1]
-        img = self.image[r0:r1, c0:c1]
-        # |I - k c|^2 = |I|^2 - 2 k (I . c) + k^2 |c|^2, so each level costs a few array ops,
-        # done in place: m = exp((|I|^2 - 2k I.c + k^2 |c|^2) inv), evidence = m weight - 1
-        sq = np.einsum("hwc,hwc->hw", img, img)
+        img, sq, weight = self._roi_terms()
+        # |I - k c|^2 = |I|^2 - 2 k (I . c) + k^2 |c|^2
         dot = img @ c
         cc = float(c @ c)
         inv = np.float32(-1.0 / (2.0 * self.tau_color * self.tau_color))

@@ -9,6 +9,7 @@ which `shading` derives the masks, the depth and the lit, outlined colour image.
 from __future__ import annotations
 
 import weakref
+from collections import deque
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -24,6 +25,7 @@ from legoeca.render.fixes import import_pyrender
 
 CROP_MARGIN = 0.08  # fraction of the part's extent kept free around it in `render_part` crops
 _DEPTH_PAD = 1.0  # LDU kept free in front of / behind the scene's depth range
+REMEMBERED = 3  # scenes drawn with `reuse=True` that a renderer keeps (see `Renderer.render`)
 
 
 @dataclass(eq=False)
@@ -75,6 +77,9 @@ class Renderer:
         self._camera = self._pr.OrthographicCamera(xmag=1.0, ymag=1.0, znear=1.0, zfar=2.0)
         self._camera_node = self._scene.add(self._camera)
         self._uploaded: dict[int, _Uploaded] = {}
+        # (scene key, the items' meshes, full result) of the last scenes drawn with reuse=True;
+        # the meshes are held so that no key's mesh id can be reused by another mesh
+        self._remembered: deque[tuple[tuple, list, RenderResult]] = deque(maxlen=REMEMBERED)
 
     # -- lifetime -------------------------------------------------------------------------------
 
@@ -84,6 +89,7 @@ class Renderer:
             self._offscreen.delete()
             self._offscreen = None
         self._uploaded.clear()
+        self._remembered.clear()
 
     def __enter__(self) -> Renderer:
         return self
@@ -101,9 +107,35 @@ class Renderer:
         color: bool = True,
         masks: bool = True,
         depth: bool = True,
+        reuse: bool = False,
     ) -> RenderResult:
-        """Render `items` through `camera`; compute only the outputs that are asked for."""
+        """Render `items` through `camera`; compute only the outputs that are asked for.
+
+        `reuse`: if one of the last `REMEMBERED` scenes drawn with `reuse=True` had the same
+        items (the same mesh objects, poses and colours, in order) and camera, answer with
+        copies of its arrays instead of drawing again (the same bytes: a frame depends on
+        nothing else); otherwise draw every output and remember them. The pipeline passes it
+        where one scene is drawn twice: a step's manual image is the next step's shape before.
+        """
         items = list(items)
+        if reuse:
+            key = _scene_key(items, camera)
+            for k, _, kept in self._remembered:
+                if k == key:
+                    return _copies(kept, color, masks, depth)
+            full = self._draw(items, camera, True, True, True)
+            self._remembered.append((key, [it.mesh for it in items], _copies(full)))
+            return RenderResult(
+                full.color if color else None,
+                full.depth if depth else None,
+                full.masks if masks else None,
+            )
+        return self._draw(items, camera, color, masks, depth)
+
+    def _draw(
+        self, items: list[RenderItem], camera: Camera, color: bool, masks: bool, depth: bool
+    ) -> RenderResult:
+        """One frame: stage the scene, one segmentation pass, the outputs asked for."""
         seg_map, znear, zfar = self._stage(items, camera)
         if not (color or masks or depth):
             return RenderResult()
@@ -227,6 +259,30 @@ class Renderer:
         """Forget meshes whose trimesh has been garbage-collected."""
         for key in [k for k, e in self._uploaded.items() if e.ref() is None]:
             self._forget(key)
+
+
+def _scene_key(items: list[RenderItem], camera: Camera) -> tuple:
+    """What a frame depends on: the camera and each item's mesh identity, pose and colour."""
+    return (
+        camera,
+        tuple(
+            (id(it.mesh), np.asarray(it.transform, float).tobytes(), tuple(it.color))
+            for it in items
+        ),
+    )
+
+
+def _copies(
+    result: RenderResult, color: bool = True, masks: bool = True, depth: bool = True
+) -> RenderResult:
+    """Copies of the asked-for arrays of a result (None where not asked or not there)."""
+
+    def copy(a: np.ndarray | None, want: bool) -> np.ndarray | None:
+        return None if a is None or not want else a.copy()
+
+    return RenderResult(
+        copy(result.color, color), copy(result.depth, depth), copy(result.masks, masks)
+    )
 
 
 def _depth_range(

@@ -261,9 +261,34 @@ class Assembly:
         self.grid[vox[:, 0], vox[:, 1], vox[:, 2]] = True
         self.placements.append(placement)
         self._voxels.append(vox)
-        self._studs.append(self.part_points(part.studs_at(placement.pose.yaw), placement.pose))
-        self._anti.append(self.part_points(part.antistuds_at(placement.pose.yaw), placement.pose))
-        self._free = None
+        studs = self.part_points(part.studs_at(placement.pose.yaw), placement.pose)
+        anti = self.part_points(part.antistuds_at(placement.pose.yaw), placement.pose)
+        self._studs.append(studs)
+        self._anti.append(anti)
+        if self._free is not None:
+            self._update_free(vox, studs, anti)
+
+    def _update_free(self, vox: np.ndarray, studs: np.ndarray, anti: np.ndarray) -> None:
+        """The free sets after a part with in-grid voxels `vox` and connection points `studs`,
+        `anti` joined the grid: what `_compute_free` would give, found from the new part alone
+        (occupancy only grows, so a point stops being free only where the new voxels cover one
+        of its cells, and only the new part's own points can become free)."""
+        free_s, free_a = self._free
+        if len(vox):
+            # the points whose 2x2 cells (see `_stud_cells`) hold one of the new voxels
+            o = GRID_ORIGIN.astype(np.int64)
+            x = vox[:, 0].astype(np.int64)[:, None] + (0, 1, 0, 1) - o[0]
+            z = vox[:, 2].astype(np.int64)[:, None] + (0, 0, 1, 1) - o[2]
+            layer = vox[:, 1].astype(np.int64) - o[1]
+            for free, lifted in ((free_s, layer), (free_a, layer + 1)):
+                even = lifted % 2 == 0
+                y = np.broadcast_to((lifted // 2)[:, None], x.shape)
+                free -= _key(np.stack([x[even], y[even], z[even]], -1).reshape(-1, 3))
+        if len(studs):
+            free_s |= _key(studs[~self._occupied_any(self._stud_cells(studs, 0))])
+        a = anti[anti[:, 1] > 0] if len(anti) else anti
+        if len(a):
+            free_a |= _key(a[~self._occupied_any(self._stud_cells(a, -1))])
 
     # ------------------------------------------------------------------ outputs
     def occupied_voxels(self) -> np.ndarray:

@@ -102,3 +102,26 @@ def test_occupancy_and_surface_points():
     assert pts.shape == (500, 3)
     assert np.array_equal(pts, a.surface_points(per_part=500, seed=1))
     assert pts[:, 1].min() >= 0 and pts[:, 1].max() <= 28.0 + 1e-6
+
+
+def test_free_points_kept_up_to_date_equal_a_recount():
+    """The free studs and anti-studs updated part by part equal a count from scratch, along
+    real manuals and with unchecked, overlapping and out-of-grid parts mixed in."""
+    import random
+
+    from legoeca.manual import ManualConfig, generate_manual
+
+    rng = random.Random(3)
+    for seed in (0, 1, 2):
+        m = generate_manual(seed, ManualConfig(min_steps=8, max_steps=10))
+        shape = Assembly()
+        shape.free_points()  # start keeping the sets
+        placed = [p for step in m.steps for p in step.parts]
+        for i, p in enumerate(placed):
+            shape.add(p, check=False)
+            if i % 3 == 0:  # an extra part anywhere: overlapping, floating, at the grid edge
+                other = placed[rng.randrange(len(placed))]
+                hx, y, hz = (rng.randrange(-70, 70), rng.randrange(0, 60), rng.randrange(-70, 70))
+                shape.add(Placement(other.part_id, Pose.from_half(hx, y, hz, i % 4), 4), False)
+            assert shape._free == shape._compute_free(), (seed, i)
+    assert len(shape._free[0]) > 0 and len(shape._free[1]) > 0

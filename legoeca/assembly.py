@@ -111,6 +111,11 @@ def _flat(cells: np.ndarray) -> np.ndarray:
     return (c[..., 0] * 1000 + c[..., 1]) * 1000 + c[..., 2]
 
 
+def _sorted_rows(rows: np.ndarray) -> np.ndarray:
+    """Distinct (M, 3) rows in lexicographic order (the order `sorted` gives their tuples)."""
+    return rows[np.lexsort((rows[:, 2], rows[:, 1], rows[:, 0]))]
+
+
 def _key(points: np.ndarray) -> set[tuple[int, int, int]]:
     return {(int(a), int(b), int(c)) for a, b, c in points}
 
@@ -197,11 +202,11 @@ class Assembly:
 
     def free_studs(self) -> np.ndarray:
         """Free studs (M, 3) as (half studs, plates, half studs), sorted."""
-        return np.array(sorted(self._free_sets()[0]), dtype=np.int32).reshape(-1, 3)
+        return _sorted_rows(self.free_points()[0])
 
     def free_antistuds(self) -> np.ndarray:
         """Free anti-studs (M, 3) as (half studs, plates, half studs), sorted."""
-        return np.array(sorted(self._free_sets()[1]), dtype=np.int32).reshape(-1, 3)
+        return _sorted_rows(self.free_points()[1])
 
     def free_points(self) -> tuple[np.ndarray, np.ndarray]:
         """Free studs and free anti-studs, (M, 3) int32 each, in no particular order: for

@@ -125,3 +125,18 @@ def test_free_points_kept_up_to_date_equal_a_recount():
                 shape.add(Placement(other.part_id, Pose.from_half(hx, y, hz, i % 4), 4), False)
             assert shape._free == shape._compute_free(), (seed, i)
     assert len(shape._free[0]) > 0 and len(shape._free[1]) > 0
+
+
+def test_free_studs_come_sorted_as_tuples_sort():
+    from legoeca.manual import ManualConfig, generate_manual
+
+    m = generate_manual(4, ManualConfig(min_steps=6, max_steps=8))
+    shape = Assembly()
+    for step in m.steps:
+        for p in step.parts:
+            shape.add(p, check=False)
+        studs, anti = shape._free_sets()
+        assert shape.free_studs().tolist() == [list(t) for t in sorted(studs)]
+        assert shape.free_antistuds().tolist() == [list(t) for t in sorted(anti)]
+        assert shape.free_studs().dtype == np.int32
+    assert Assembly().free_studs().shape == (0, 3)

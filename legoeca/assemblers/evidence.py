@@ -65,6 +65,7 @@ class Before:
     whole: bool  # colour values are whole numbers (an unresampled 8-bit render)
     back: np.ndarray  # (h, w) bool: white background
     mid: np.ndarray  # (h, w) bool: mid-tone pixels
+    fg: np.ndarray  # (h, w) float32: 1 where the shape covers the pixel
     _blurred: dict[float, np.ndarray] = field(default_factory=dict, compare=False, repr=False)
 
     @classmethod
@@ -74,10 +75,11 @@ class Before:
         col = resample(color, w, h)
         luma = col @ LUMA
         whole = color.dtype == np.uint8 and color.shape[:2] == (h, w)
-        arrays = (col, resample_depth(depth, w, h), luma > 254.5, (luma > 40) & (luma < 215))
+        d = resample_depth(depth, w, h)
+        arrays = (col, d, luma > 254.5, (luma > 40) & (luma < 215), (d > 0).astype(np.float32))
         for a in arrays:
             a.setflags(write=False)  # shared by the copies of a step
-        return cls(arrays[0], arrays[1], whole, arrays[2], arrays[3])
+        return cls(arrays[0], arrays[1], whole, *arrays[2:])
 
     def blurred(self, sigma: float) -> np.ndarray:
         """The colour blurred by `sigma` px, computed once per sigma: noisy copies of a step
@@ -144,7 +146,7 @@ class Evidence:
         return cls(
             img,
             bef,
-            (depth > 0).astype(np.float32),
+            before.fg,
             depth,
             changed.astype(np.float32),
             edges,

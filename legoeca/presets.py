@@ -40,7 +40,7 @@ class Preset:
 
 
 # rates from `legoeca generate --preset paper --manuals 16 --shard-size 4 --workers 2` on the
-# reference machine (docs/SHARDS.md, Presets)
+# reference machine (docs/SHARDS.md, Presets; CPU seconds after the third round of speed-ups)
 PRESETS = {
     "paper": Preset(
         name="paper",
@@ -48,7 +48,7 @@ PRESETS = {
         noise="gaussian:sigma=100-180,copies=9",
         target_examples=120_000,
         examples_per_manual=84.3,
-        cpu_seconds_per_manual=24.8,
+        cpu_seconds_per_manual=21.6,
         bytes_per_example=36_700.0,
     ),
 }

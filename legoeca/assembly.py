@@ -131,6 +131,7 @@ class Assembly:
         self._studs: list[np.ndarray] = []  # world connection points, one array per placement
         self._anti: list[np.ndarray] = []
         self._free: tuple[set, set] | None = None
+        self._stud_layers: dict[int, list] | None = None  # free studs by height, for `check`
 
     # ------------------------------------------------------------------ construction
     @classmethod
@@ -151,6 +152,7 @@ class Assembly:
         other._studs = list(self._studs)
         other._anti = list(self._anti)
         other._free = None if self._free is None else (set(self._free[0]), set(self._free[1]))
+        other._stud_layers = self._stud_layers  # never changed in place, only replaced
         return other
 
     def __len__(self) -> int:
@@ -200,6 +202,16 @@ class Assembly:
             self._free = self._compute_free()
         return self._free
 
+    def _free_studs_at(self, y: int) -> list[tuple[int, int, int]]:
+        """The free studs at height `y` (plates): the free studs grouped by height once per
+        shape, since the validity checks of one search all read the same shape."""
+        if self._stud_layers is None:
+            layers: dict[int, list] = {}
+            for s in self._free_sets()[0]:
+                layers.setdefault(s[1], []).append(s)
+            self._stud_layers = layers
+        return self._stud_layers.get(y, [])
+
     def free_studs(self) -> np.ndarray:
         """Free studs (M, 3) as (half studs, plates, half studs), sorted."""
         return _sorted_rows(self.free_points()[0])
@@ -233,7 +245,7 @@ class Assembly:
         anti_k, stud_k = _key(anti), _key(stud)
         # studs of the shape poking into the new part's underside must meet its anti-studs
         under = np.array(
-            [s for s in free_s if s[1] == pose.y and s not in anti_k], dtype=np.int32
+            [s for s in self._free_studs_at(pose.y) if s not in anti_k], dtype=np.int32
         ).reshape(-1, 3)
         if len(under):
             own = np.isin(_flat(self._stud_cells(under, 0)), _flat(vox))
@@ -270,6 +282,7 @@ class Assembly:
         anti = self.part_points(part.antistuds_at(placement.pose.yaw), placement.pose)
         self._studs.append(studs)
         self._anti.append(anti)
+        self._stud_layers = None
         if self._free is not None:
             self._update_free(vox, studs, anti)
 

@@ -140,3 +140,20 @@ def test_free_studs_come_sorted_as_tuples_sort():
         assert shape.free_antistuds().tolist() == [list(t) for t in sorted(anti)]
         assert shape.free_studs().dtype == np.int32
     assert Assembly().free_studs().shape == (0, 3)
+
+
+def test_free_studs_by_height_follow_the_shape():
+    """`check` reads the free studs of one height from a grouping made once per shape: it must
+    follow every added part, in copies too."""
+    from legoeca.manual import ManualConfig, generate_manual
+
+    m = generate_manual(6, ManualConfig(min_steps=6, max_steps=8))
+    shape = Assembly()
+    for step in m.steps:
+        for p in step.parts:
+            before = shape.copy()
+            shape.add(p, check=False)
+            for s in (shape, before):
+                free = s._free_sets()[0]
+                for y in {t[1] for t in free} | {-1, 99}:
+                    assert sorted(s._free_studs_at(y)) == sorted(t for t in free if t[1] == y)

@@ -72,13 +72,16 @@ def run_manual(manual: Manual, config: BenchConfig, tools: Tools, corrector: Any
     noise = NoiseConfig.parse(config.noise)
     catalog, camera = tools.catalog, manual.camera
     hidden_id = opaque_manual_id()  # what the corrector calls this manual
-    clean_images = list(step_images(manual, tools.renderer, catalog))
+    # one image at a time: when the corrected shape is the truth, the assembler's shape before
+    # is the frame just drawn, and the renderer answers it without drawing (`reuse`)
+    clean_images = step_images(manual, tools.renderer, catalog)
     history = {"corrected": Assembly(catalog), "alone": Assembly(catalog)}
     rows: list[dict] = []
     for k, step in enumerate(manual.steps):
         truth = step.parts
         parts = listed_parts(truth)
-        noisy, _ = apply_noise(clean_images[k], bench_noise_rng(config.seed, manual.seed, k), noise)
+        clean = next(clean_images)
+        noisy, _ = apply_noise(clean, bench_noise_rng(config.seed, manual.seed, k), noise)
         # the assembler, on the corrected history (shown) and on its own (alone)
         shown = Prediction(
             tools,
@@ -96,7 +99,7 @@ def run_manual(manual: Manual, config: BenchConfig, tools: Tools, corrector: Any
         view = step_view(
             hidden_id,
             k,
-            clean_images[k] if config.corrector_view == "clean" else noisy,
+            clean if config.corrector_view == "clean" else noisy,
             camera,
             shown,
             corrector_seed(config.seed, manual.seed, k),

@@ -77,14 +77,12 @@ def test_compiled_scoring_equals_numpy_bit_for_bit():
 
 def _unique_rows_definition(shape, part, yaws):
     """Connection candidates as first written: `np.unique(rows, axis=0)` of sorted free points."""
-    free_s, free_a = shape.free_studs(), shape.free_antistuds()
-    rows = []
-    for yaw in yaws:
-        anti, stud = part.antistuds_at(yaw).astype(np.int32), part.studs_at(yaw).astype(np.int32)
-        for free, own in ((free_s, anti), (free_a, stud)):
-            if len(free) and len(own):
-                t = (free[:, None, :] - own[None, :, :]).reshape(-1, 3)
-                rows.append(np.column_stack([t, np.full(len(t), yaw, np.int32)]))
+    from legoeca.assemblers.lifting import pairings
+
+    rows = [
+        np.column_stack([t, np.full(len(t), yaw, np.int32)])
+        for t, yaw in pairings(shape.free_studs(), shape.free_antistuds(), part, yaws)
+    ]
     poses, votes = np.unique(np.concatenate(rows), axis=0, return_counts=True)
     keep = poses[:, 1] >= 0
     return poses[keep], votes[keep]

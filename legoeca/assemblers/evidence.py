@@ -271,8 +271,7 @@ def _percentile(
 def _order_statistic(cum: np.ndarray, i: int) -> int:
     """The i-th smallest (from 0) residual, given `cum[v]`, the count of residuals <= v; 255
     when no more than i of them lie below 255 (a residual of 255 is read as 255 either way)."""
-    v = int(np.searchsorted(cum[:255], i, side="right"))
-    return min(v, 255)
+    return int(np.searchsorted(cum[:255], i, side="right"))
 
 
 @numba.njit(cache=True, nogil=True)

@@ -11,6 +11,8 @@ Poses are rows (hx, y, hz, yaw): half studs, plates, half studs, quarter turns.
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+
 import numpy as np
 
 from ..assembly import Assembly
@@ -24,19 +26,25 @@ def connection_candidates(
     """Unique translations (C, 4) of (hx, y, hz, yaw), sorted, that mate a connection point of
     `part` with a free one of `shape`, and the number of pairings that vote for each (C,)."""
     free_s, free_a = shape.free_points()
-    keys = []
-    for yaw in yaws:
-        anti, stud = part.antistuds_at(yaw).astype(np.int32), part.studs_at(yaw).astype(np.int32)
-        for free, own in ((free_s, anti), (free_a, stud)):
-            if len(free) and len(own):
-                t = (free[:, None, :] - own[None, :, :]).reshape(-1, 3)
-                keys.append(_row_keys(t, yaw))
+    keys = [_row_keys(t, yaw) for t, yaw in pairings(free_s, free_a, part, yaws)]
     if not keys:
         return np.zeros((0, 4), np.int32), np.zeros(0, np.int64)
     unique, votes = np.unique(np.concatenate(keys), return_counts=True)
     poses = _key_rows(unique)
     keep = poses[:, 1] >= 0
     return poses[keep], votes[keep]
+
+
+def pairings(
+    free_studs: np.ndarray, free_anti: np.ndarray, part: Part, yaws: list[int]
+) -> Iterator[tuple[np.ndarray, int]]:
+    """Per yaw and kind of mating (the part's anti-studs on free studs, its studs under free
+    anti-studs), the translations (N, 3) of every pairing, one per pair of points."""
+    for yaw in yaws:
+        anti, stud = part.antistuds_at(yaw).astype(np.int32), part.studs_at(yaw).astype(np.int32)
+        for free, own in ((free_studs, anti), (free_anti, stud)):
+            if len(free) and len(own):
+                yield (free[:, None, :] - own[None, :, :]).reshape(-1, 3), yaw
 
 
 # A pose row as one int64 whose order is the rows' lexicographic order: 16 bits for each

@@ -150,6 +150,19 @@ def list_cmd() -> None:
     help="Trained model of a learned corrector (scanet: RUN/best.pt).",
 )
 @click.option(
+    "--threshold",
+    type=click.FloatRange(0.0, 1.0),
+    default=None,
+    help="scanet: call a part wrong only when P(not correct) >= this (default: off, the "
+    "argmax status, as in the paper).",
+)
+@click.option(
+    "--policy",
+    type=click.Choice(["paper", "seat-check", "seats"]),
+    default=None,
+    help="scanet: the correction policy (docs/SCANET.md; default: paper).",
+)
+@click.option(
     "--progress/--no-progress", default=True, show_default=True, help="Show a progress bar."
 )
 @user_errors
@@ -174,6 +187,8 @@ def run(
     pictures: int,
     isolation: str,
     checkpoint: Path | None,
+    threshold: float | None,
+    policy: str | None,
     progress: bool,
 ) -> None:
     """Run corrector MODEL (a name from `list`, or module:attr) on the test manuals."""
@@ -200,7 +215,15 @@ def run(
         seed=seed,
         workers=workers,
         isolation=isolation,
-        corrector_options={} if checkpoint is None else {"checkpoint": str(checkpoint)},
+        corrector_options={
+            k: v
+            for k, v in (
+                ("checkpoint", None if checkpoint is None else str(checkpoint)),
+                ("threshold", threshold),
+                ("policy", policy),
+            )
+            if v is not None
+        },
     )
     if data is not None:
         if min_steps is not None or max_steps is not None:

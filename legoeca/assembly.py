@@ -116,6 +116,15 @@ def _sorted_rows(rows: np.ndarray) -> np.ndarray:
     return rows[np.lexsort((rows[:, 2], rows[:, 1], rows[:, 0]))]
 
 
+_UNDER = np.array([[0, 0], [0, 1], [1, 0], [1, 1]])  # stud offsets that poke into a cell
+
+
+def _point_keys(points: np.ndarray) -> np.ndarray:
+    """One int64 per connection point (..., 3), equal for equal points (within +-2^20)."""
+    k = np.asarray(points, np.int64) + (1 << 20)
+    return (k[..., 0] << 42) | (k[..., 1] << 21) | k[..., 2]
+
+
 def _key(points: np.ndarray) -> set[tuple[int, int, int]]:
     return {(int(a), int(b), int(c)) for a, b, c in points}
 
@@ -261,6 +270,58 @@ class Assembly:
         if not locked and pose.y != 0:
             return "floating: locks to nothing"
         return None
+
+    def check_many(self, part_id: str, rows: np.ndarray) -> np.ndarray:
+        """`check(part_id, pose) is None` for many lattice rows (N, 4) (hx, y, hz, yaw) at
+        once, as a bool array (N,): the same rules, vectorised per yaw."""
+        part = self.catalog[part_id]
+        rows = np.asarray(rows, np.int64).reshape(-1, 4)
+        ok = rows[:, 1] >= 0
+        free_s, free_a = (_point_keys(p) for p in self.free_points())
+        for yaw in np.unique(rows[:, 3]):
+            at = np.flatnonzero(rows[:, 3] == yaw)
+            ok[at] &= self._valid_at(part, int(yaw), rows[at, :3], free_s, free_a)
+        return ok
+
+    def _valid_at(
+        self, part: Part, yaw: int, t: np.ndarray, free_s: np.ndarray, free_a: np.ndarray
+    ) -> np.ndarray:
+        """`check_many` for translations t (M, 3) (half studs, plates, half studs) at one yaw;
+        `free_s`, `free_a` are the free points' `_point_keys`."""
+        vox = part.voxels_at(yaw).astype(np.int64)
+        cells = vox[None] + (GRID_ORIGIN + t * (1, 2, 1))[:, None]
+        ok = ((cells >= 0) & (cells < GRID_SHAPE[0])).all((1, 2))
+        c = np.clip(cells, 0, GRID_SHAPE[0] - 1)
+        ok &= ~self.grid[c[..., 0], c[..., 1], c[..., 2]].any(1)
+        anti, stud = part.antistuds_at(yaw).astype(np.int64), part.studs_at(yaw).astype(np.int64)
+        # a free stud at the part's height under its bottom layer must meet an anti-stud: the
+        # stud at (x, z) relative to the pose pokes into the bottom layer's cells x-1..x, z-1..z
+        bottom = vox[vox[:, 1] == 0][:, [0, 2]]
+        under = np.unique((bottom[:, None] + _UNDER).reshape(-1, 2), axis=0)
+        met = anti[anti[:, 1] == 0][:, [0, 2]]
+        under = under[~(under[:, None] == met[None]).all(-1).any(1)] if len(met) else under
+        if len(under):
+            at = np.stack(
+                [
+                    t[:, None, 0] + under[None, :, 0],
+                    np.broadcast_to(t[:, None, 1], (len(t), len(under))),
+                    t[:, None, 2] + under[None, :, 1],
+                ],
+                -1,
+            )
+            ok &= ~np.isin(_point_keys(at), free_s).any(1)
+        locked = t[:, 1] == 0
+        if len(anti):
+            locked |= np.isin(_point_keys(anti[None] + t[:, None]), free_s).any(1)
+        if len(stud):
+            # its studs poking into a part above must meet that part's free anti-studs
+            points = stud[None] + t[:, None]
+            blocked = self._occupied_any(self._stud_cells(points.reshape(-1, 3), 0))
+            keys = _point_keys(points)
+            on_free = np.isin(keys, free_a)
+            ok &= ~(blocked.reshape(on_free.shape) & ~on_free).any(1)
+            locked |= on_free.any(1)
+        return ok & locked
 
     def can_place(self, part_id: str, pose: Pose) -> bool:
         return self.check(part_id, pose) is None

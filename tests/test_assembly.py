@@ -157,3 +157,33 @@ def test_free_studs_by_height_follow_the_shape():
                 free = s._free_sets()[0]
                 for y in {t[1] for t in free} | {-1, 99}:
                     assert sorted(s._free_studs_at(y)) == sorted(t for t in free if t[1] == y)
+
+
+def test_check_many_equals_check_row_by_row():
+    """The vectorised rules give `check`'s answer for every row: connection candidates along
+    real manuals (valid and not) and random rows (below ground, outside the grid, overlapping,
+    floating, resting on studs, hitting parts above)."""
+    from legoeca.assemblers.lifting import connection_candidates
+    from legoeca.manual import ManualConfig, generate_manual
+
+    rng = np.random.default_rng(5)
+    cat = default_catalog()
+    reasons: set = set()
+    for seed in (0, 1):
+        m = generate_manual(seed, ManualConfig(min_steps=5, max_steps=6))
+        shape = Assembly()
+        for step in m.steps:
+            for p in step.parts:
+                part = cat[p.part_id]
+                cands, _ = connection_candidates(shape, part, [0, 1, 2, 3])
+                lo, hi = [-70, -2, -70, 0], [70, 30, 70, 4]
+                rows = np.concatenate([cands, rng.integers(lo, hi, (200, 4))]).astype(np.int64)
+                want = []
+                for r in rows:
+                    why = shape.check(p.part_id, Pose.from_half(*map(int, r)))
+                    reasons.add(why)
+                    want.append(why is None)
+                assert shape.check_many(p.part_id, rows).tolist() == want
+                shape.add(p, check=False)
+    assert len(reasons) == 7, reasons  # None and all six reasons
+    assert shape.check_many("3001", np.zeros((0, 4), int)).shape == (0,)

@@ -16,24 +16,30 @@ from benchmark.cli import main as bench
 from benchmark.errors import BenchError
 from benchmark.scanet.config import GRID, ScanetConfig, load_config
 from benchmark.scanet.data import (
+    TOP_POINTS,
     PartTable,
     ScanetDataset,
+    _read_colours,
     check_split,
     collate,
     part_centre_ldu,
     part_uv,
     prepare,
+    seat_tensors,
+    top_points_ldu,
 )
 from benchmark.scanet.lattice import bins_pose, pose_bins
 from benchmark.scanet.loss import scanet_loss
 from benchmark.scanet.model import (
     Scanet,
+    part_colour,
     relative_to_absolute,
     sample_at,
     sine_points,
     sine_positions,
 )
 from benchmark.scanet.policy import PartHeads, correct_part
+from benchmark.scanet.seats import part_seats, seat_index, with_current
 from benchmark.scanet.train import (
     CHECKPOINT_FORMAT,
     CHECKPOINT_VERSION,
@@ -44,7 +50,8 @@ from benchmark.scanet.train import (
     save_checkpoint,
     train,
 )
-from legoeca.assembly import Pose
+from legoeca.assemblers.lifting import connection_candidates
+from legoeca.assembly import VOXEL_LDU, Assembly, Placement, Pose
 from legoeca.camera import Camera
 from legoeca.parts import default_catalog
 
@@ -126,17 +133,28 @@ def trained(tiny_data, tiny_config, tmp_path_factory):
     return out
 
 
+def base_shape(catalog) -> Assembly:
+    """A 6 x 6 base plate at the origin: every part has seats on it."""
+    return Assembly.from_placements([Placement("3958", Pose(0, 0, 0, 0), 15)], catalog)
+
+
 def synthetic(config: ScanetConfig, table: PartTable, n_parts: int, seed: int) -> dict:
-    """A random but well-formed example with `n_parts` parts (labels included)."""
+    """A random but well-formed example with `n_parts` parts (labels included): the true poses
+    are seats on a base plate, the assembler's poses random."""
     rng = np.random.default_rng(seed)
     cam = Camera.fit_points(np.array([[-200.0, 0, -200], [200, 200, 200]]), width=64, height=64)
     from benchmark.scanet.data import pixel_index
 
-    ids = [table.ids[int(i)] for i in rng.integers(len(table.ids), size=n_parts)]
+    shape = base_shape(table.catalog)
+    ids = [table.ids[int(i)] for i in rng.integers(1, len(table.ids), size=n_parts)]
     poses = [
         Pose(int(rng.integers(-5, 5)), int(rng.integers(0, 9)), 0.5, int(rng.integers(4)))
         for _ in ids
     ]
+    correct = []
+    for pid in ids:
+        rows = part_seats(shape, table.catalog[pid], config.max_seats)
+        correct.append(Pose.from_half(*(int(v) for v in rows[rng.integers(len(rows))])))
     img = lambda *s: torch.from_numpy(rng.integers(0, 255, s, dtype=np.uint8))  # noqa: E731
     return prepare(
         config,
@@ -148,9 +166,10 @@ def synthetic(config: ScanetConfig, table: PartTable, n_parts: int, seed: int) -
         occupancy_after=rng.random((GRID,) * 3) > 0.97,
         pixels=torch.from_numpy(pixel_index(cam, config)),
         camera=cam,
+        shape=shape,
         part_ids=ids,
         predicted=poses,
-        correct=poses[::-1],
+        correct=correct,
         statuses=[int(s) for s in rng.integers(4, size=n_parts)],
     )
 
@@ -162,6 +181,7 @@ def _check_shapes(outputs, config, b, p):
         assert out["rotation"].shape == (b, p, 4)
         for axis in "xyz":
             assert out[axis].shape == (b, p, GRID)
+        assert out["seats"].shape[:2] == (b, p)
         assert all(torch.isfinite(v).all() for v in out.values())
 
 
@@ -201,31 +221,59 @@ def test_one_batch_overfits(tiny_data, table):
     assert losses[-1] < losses[0] / 10, losses
 
 
+def test_dataset_seats_come_from_the_true_shape_before(tiny_data, table):
+    config = ScanetConfig.from_dict(TINY)
+    ds = ScanetDataset(tiny_data, "train", config, table)
+    hits = 0
+    for k in range(min(6, len(ds))):
+        raw = ds.examples[k]
+        shape = ds.shape_before(raw["manual_index"], raw["step"])
+        assert np.array_equal(shape.occupancy(), raw["occupancy_before"].numpy())
+        item = ds[k]
+        for j, target in enumerate(item["seat_target"].tolist()):
+            if target < 0:
+                continue
+            hits += 1
+            row = item["seats"][j, target].tolist()
+            truth = Pose.from_list(item["correct"][j].tolist())
+            assert row[:3] == list(truth.half)
+            assert table.catalog[raw["part_ids"][j]].yaws_equivalent(row[3], truth.yaw)
+    assert hits > 0
+
+
 def test_pose_losses_cover_only_the_parts_whose_pose_is_wrong():
     """Position CE reads position/both parts, rotation CE rotation/both parts, status CE all."""
     b, p = 1, 4
     status = torch.tensor([[0, 1, 2, 3]])
     out = {k: torch.randn(b, p, 130) for k in "xyz"}
     out["rotation"], out["status"] = torch.randn(b, p, 4), torch.randn(b, p, 4)
+    out["seats"] = torch.randn(b, p, 6)
     batch = {
         "part_mask": torch.ones(b, p, dtype=torch.bool),
         "status": status,
         "position": torch.randint(0, 130, (b, p, 3)),
         "rotation": torch.randint(0, 4, (b, p)),
+        "seat_target": torch.tensor([[0, 3, 0, -1]]),
     }
     config = ScanetConfig.from_dict(TINY)
     base = scanet_loss([out], batch, config)
     moved = dict(batch, position=batch["position"].clone(), rotation=batch["rotation"].clone())
     moved["position"][0, [0, 2]] = (moved["position"][0, [0, 2]] + 7) % 130  # right position
     moved["rotation"][0, [0, 1]] = (moved["rotation"][0, [0, 1]] + 1) % 4  # right yaw
-    for key in ("position", "rotation", "status"):
+    for key in ("position", "rotation", "status", "seat"):
         torch.testing.assert_close(scanet_loss([out], moved, config)[key], base[key])
+    # the seat term reads every part with a seat target (part 3, `both`, has none)
+    torch.testing.assert_close(
+        base["seat"],
+        torch.nn.functional.cross_entropy(out["seats"][0, :3], torch.tensor([0, 3, 0])),
+    )
     changed = dict(batch, position=batch["position"].clone())
     changed["position"][0, 1] = (changed["position"][0, 1] + 7) % 130  # a wrong position
     assert not torch.equal(scanet_loss([out], changed, config)["position"], base["position"])
     none_wrong = dict(batch, status=torch.zeros_like(status))
     terms = scanet_loss([out], none_wrong, config)
     assert float(terms["position"]) == 0.0 and float(terms["rotation"]) == 0.0
+    assert float(terms["seat"]) > 0.0  # right positions still teach "keep it" (row 0)
     assert torch.isfinite(terms["loss"])
 
 
@@ -240,7 +288,8 @@ def test_padding_is_masked(table):
     assert collate([a, b])["part_mask"][0].tolist() == [True, True, False, False, False]
     for one, two in zip(alone, padded, strict=True):
         for key in one:
-            torch.testing.assert_close(one[key][0], two[key][0, :2], atol=1e-5, rtol=1e-5)
+            c = one[key].shape[2]  # seats: b has more, so a's are padded too
+            torch.testing.assert_close(one[key][0], two[key][0, :2, :c], atol=1e-5, rtol=1e-5)
 
 
 def test_checkpoint_round_trip_gives_identical_outputs(tmp_path, table):
@@ -298,6 +347,20 @@ def test_part_uv_is_the_projected_centre_of_the_part():
     uv = part_uv(Camera.fit_points(np.concatenate(verts)), parts, poses)
     assert np.all(np.abs(uv) < 1)
     assert part_uv(cam, [], []).shape == (0, 2)
+
+
+def test_seat_top_points_and_part_colour():
+    brick = default_catalog()["3001"]
+    pts = top_points_ldu(brick, np.array([[2, 2, -1, 1]]))  # Pose(1, 2, -0.5, 1)
+    assert pts.shape == (1, len(TOP_POINTS), 3)
+    assert pts[0, 0].tolist() == [20.0, 40.0, -10.0]  # the top face: 2 plates up, 3 plates high
+    vox = brick.voxels_at(1)
+    extent = (vox.max(0) + 1 - vox.min(0)) * VOXEL_LDU
+    offsets = np.abs(pts[0, 1:] - pts[0, 0])
+    assert np.allclose(offsets[:, [0, 2]], extent[[0, 2]] / 4) and np.all(offsets[:, 1] == 0)
+    crops = torch.ones(2, 3, 8, 8)
+    crops[0, :, 2:5, 2:5] = torch.tensor([0.8, 0.1, 0.2])[:, None, None]
+    torch.testing.assert_close(part_colour(crops), torch.tensor([[0.8, 0.1, 0.2], [0, 0, 0]]))
 
 
 def test_reference_points_sample_and_encode_the_right_place():
@@ -367,6 +430,134 @@ def test_policy_on_hand_made_outputs():
     )
 
 
+def test_policy_takes_the_best_seat_that_fits_the_status():
+    cat = default_catalog()
+    asym, two_fold = cat["2357"], cat["3004"]  # yaw classes 0123 and 0101
+    cur = Pose(1.5, 3, -2.0, 1)
+    here = [*cur.half]
+    seats = np.array(
+        [
+            [*here, 1],  # the assembler's own pose: never chosen
+            [0, 0, 0, 1],  # same yaw
+            [4, 2, 4, 1],  # same yaw, more likely
+            [6, 1, 6, 3],  # another yaw, the most likely seat
+            [*here[:2], 8, 2],  # another yaw
+        ]
+    )
+    seat = np.array([0.5, 0.1, 0.2, 0.15, 0.05])
+    h = dataclasses.replace(_heads(1, 0, 60, 22, 70), seats=seats, seat=seat)
+    # position: the best seat at the assembler's yaw class, not the assembler's position
+    assert correct_part(asym, cur, h) == ("position", Pose(2, 2, 2, 1))
+    # both: another yaw class, seat and rotation probabilities multiplied
+    both = dataclasses.replace(h, status=np.eye(4)[3], rotation=np.array([0, 0, 0.1, 0.9]))
+    assert correct_part(asym, cur, both) == ("both", Pose(3, 1, 3, 3))  # 0.15 * 0.9
+    turned = dataclasses.replace(both, rotation=np.array([0, 0, 0.9, 0.1]))
+    assert correct_part(asym, cur, turned) == ("both", Pose(1.5, 3, 4, 2))  # 0.05 * 0.9
+    # a two-fold part: yaw 3 is yaw 1, the assembler's, so only the yaw-2 seat fits `both`
+    assert correct_part(two_fold, cur, both) == ("both", Pose(1.5, 3, 4, 2))
+    # no seat fits (or none at all): the per-axis argmax, as without seats
+    only_here = dataclasses.replace(h, seats=seats[:1], seat=seat[:1])
+    assert correct_part(asym, cur, only_here) == ("position", Pose(-2.5, 3, 2.5, 1))
+    empty = dataclasses.replace(h, seats=np.zeros((0, 4), int), seat=np.zeros(0))
+    assert correct_part(asym, cur, empty) == correct_part(asym, cur, _heads(1, 0, 60, 22, 70))
+    # rotation never reads the seats
+    rot_only = dataclasses.replace(h, status=np.eye(4)[2], rotation=np.eye(4)[0])
+    assert correct_part(asym, cur, rot_only) == ("rotation", Pose(1.5, 3, -2.0, 0))
+    # seat-check: a move needs more seat probability than keeping the position (row 0: 0.5)
+    check = {"policy": "seat-check"}
+    assert correct_part(asym, cur, h, **check) == ("correct", cur)
+    assert correct_part(asym, cur, both, **check) == ("rotation", Pose(1.5, 3, -2.0, 3))
+    sure = dataclasses.replace(h, seat=np.array([0.1, 0.1, 0.6, 0.15, 0.05]))
+    assert correct_part(asym, cur, sure, **check) == ("position", Pose(2, 2, 2, 1))
+    assert correct_part(asym, cur, empty, **check) == correct_part(asym, cur, empty)
+    # seats: the seat head's argmax decides, whatever the status head says
+    seats_only = {"policy": "seats"}
+    assert correct_part(asym, cur, h, **seats_only) == ("correct", cur)  # row 0
+    assert correct_part(asym, cur, sure, **seats_only) == ("position", Pose(2, 2, 2, 1))
+    turn = dataclasses.replace(h, seat=np.array([0.1, 0.1, 0.1, 0.1, 0.6]))
+    assert correct_part(asym, cur, turn, **seats_only) == ("both", Pose(1.5, 3, 4, 2))
+    spin = dataclasses.replace(
+        h, seats=np.array([[*here, 1], [*here, 2]]), seat=np.array([0.4, 0.6])
+    )
+    assert correct_part(asym, cur, spin, **seats_only) == ("rotation", Pose(1.5, 3, -2.0, 2))
+    assert correct_part(two_fold, cur, spin, **seats_only) == ("rotation", Pose(1.5, 3, -2.0, 2))
+    assert correct_part(asym, cur, empty, **seats_only) == correct_part(asym, cur, empty)
+    with pytest.raises(ValueError, match="unknown SCANet policy"):
+        correct_part(asym, cur, h, policy="best")
+
+
+def test_seats_are_the_valid_connection_poses_most_voted_first():
+    cat = default_catalog()
+    shape = base_shape(cat)
+    shape.add(Placement("3001", Pose(0, 1, 0, 0), 4))  # a 2 x 4 brick on the plate
+    for pid in ("3001", "3004", "2357", "3024"):
+        part = cat[pid]
+        poses, votes = connection_candidates(shape, part, part.distinct_yaws)
+        valid = [
+            i for i, r in enumerate(poses) if shape.check(pid, Pose.from_half(*map(int, r))) is None
+        ]
+        seats = part_seats(shape, part, limit=10_000)
+        assert seats.dtype == np.int64 and len(seats) == len(valid) > 0
+        # the same rows as checking every candidate, most votes first, ties in row order
+        expect = sorted(valid, key=lambda i: -votes[i])
+        assert seats.tolist() == poses[expect].tolist()
+        assert set(seats[:, 3].tolist()) <= set(part.distinct_yaws)
+        assert part_seats(shape, part, limit=3).tolist() == seats[:3].tolist()
+        truth = Pose.from_half(*map(int, seats[2]))
+        assert seat_index(seats, part, truth) == 2
+        assert seat_index(seats, part, Pose(truth.x, truth.y + 40, truth.z, truth.yaw)) == -1
+    # an equivalent yaw finds the seat at its class representative
+    two_fold = cat["3004"]
+    seats = part_seats(shape, two_fold, 100)
+    row = seats[seats[:, 3] == 1][0]
+    assert seat_index(seats, two_fold, Pose.from_half(*map(int, row[:3]), 3)) >= 0
+    # the assembler's pose leads, yaw folded, and is not repeated among the moves
+    k = int(np.flatnonzero((seats == row).all(1))[0])
+    rows = with_current(seats, two_fold, Pose.from_half(*map(int, row[:3]), 3))
+    assert rows[0].tolist() == row.tolist()
+    assert rows[1:].tolist() == np.delete(seats, k, 0).tolist()
+    away = with_current(seats, two_fold, Pose(30, 20, 30, 2))
+    assert away[0].tolist() == [60, 20, 60, 0] and away[1:].tolist() == seats.tolist()
+
+
+def test_seat_tensors_pad_and_locate_the_seats():
+    cat = default_catalog()
+    cam = Camera((0.0, 12.0, 0.0), 200.0, elevation=30.0, azimuth=90.0, width=64, height=32)
+    parts = [cat["3001"], cat["3024"]]
+    predicted = [Pose(0, 1, 0, 0), Pose(2, 1, 2, 0)]
+    seats = [np.array([[0, 1, 0, 0], [4, 1, 0, 1]]), np.zeros((0, 4), np.int64)]
+    red, blue = torch.zeros(3, 32, 64, dtype=torch.uint8), torch.zeros(3, 32, 64, dtype=torch.uint8)
+    red[0], blue[2] = 200, 100
+    t = seat_tensors(cam, parts, predicted, seats, (red, blue))
+    assert t["seats"].shape == (2, 2, 4) and t["seat_mask"].tolist() == [[True, True], [False] * 2]
+    assert t["seat_same"].tolist() == [[1, 0], [0, 0]]
+    # both images read on the seat's top face, side by side (flat colours read as themselves)
+    assert t["seat_colours"].shape == (2, 2, len(TOP_POINTS), 6)
+    assert t["seat_colours"][0, 0, 0].tolist() == [200, 0, 0, 0, 0, 100]
+    assert _read_colours([red], torch.tensor([[0.0, 0.0], [3.0, 0.0]])).tolist() == [
+        [200, 0, 0],
+        [255, 255, 255],  # outside the image: the white background
+    ]
+    # the points read are the top face's, projected
+    top = cam.project(top_points_ldu(parts[0], seats[0][:1]).reshape(-1, 3))[0]
+    ramp = torch.arange(64, dtype=torch.uint8).expand(3, 32, 64).contiguous()
+    cols = seat_tensors(cam, parts, predicted, seats, (ramp,))["seat_colours"][0, 0, :, 0]
+    np.testing.assert_allclose(cols.numpy(), top[:, 0] - 0.5, atol=0.51)
+    np.testing.assert_allclose(
+        t["seat_uv"][0].numpy(), part_uv(cam, [parts[0]] * 2, [Pose(0, 1, 0, 0), Pose(2, 1, 0, 1)])
+    )
+    # batches pad seats to the largest count in both dimensions, masked
+    table = PartTable(cat, 8)
+    config = ScanetConfig.from_dict(TINY)
+    a, b = synthetic(config, table, 1, 3), synthetic(config, table, 3, 4)
+    batch = collate([a, b])
+    c = max(a["seats"].shape[1], b["seats"].shape[1])
+    assert batch["seats"].shape == (2, 3, c, 4) and batch["seat_uv"].shape == (2, 3, c, 2)
+    assert batch["seat_mask"][0, 1:].sum() == 0
+    assert batch["seat_mask"][0, 0].sum() == a["seat_mask"][0].sum()
+    assert bool((batch["seat_target"][0, 1:] == -1).all())
+
+
 def test_lattice_bins_round_trip():
     for pose in (Pose(-32.5, -8, 32.0, 3), Pose(0, 0, 0, 0), Pose(3.5, 12, -1.5, 2)):
         assert bins_pose(*pose_bins(pose), pose.yaw) == pose
@@ -431,3 +622,21 @@ def test_bench_run_scanet_end_to_end(trained, tmp_path):
     assert results["config"]["corrector"] == "scanet"
     assert results["config"]["corrector_options"]["checkpoint"].endswith("best.pt")
     assert (out / "per_part.csv").read_text().count("\n") > 1
+    # --threshold 1: no part is ever sure enough to be called wrong, so nothing changes
+    sure = tmp_path / "sure"
+    ckpt = ["--checkpoint", str(trained / "best.pt"), "--threshold", "1", "--policy", "seat-check"]
+    ckpt += ["--out", str(sure)]
+    res = runner.invoke(bench, [*args, *ckpt])
+    assert res.exit_code == 0, res.output
+    kept = json.loads((sure / "results.json").read_text())
+    assert kept["config"]["corrector_options"] == {
+        "checkpoint": str(trained / "best.pt"),
+        "threshold": 1.0,
+        "policy": "seat-check",
+    }
+    assert (
+        kept["metrics"]["corrected"]["component_acc"]
+        == kept["metrics"]["assembler"]["component_acc"]
+    )
+    res = runner.invoke(bench, [*args, *ckpt[:2], "--threshold", "2", "--out", str(sure)])
+    assert res.exit_code == 2 and "--threshold" in res.output

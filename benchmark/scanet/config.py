@@ -43,6 +43,7 @@ class ScanetConfig:
     dropout: float = 0.1
     resnet_widths: tuple[int, ...] = (16, 32, 64)
     resnet_blocks: tuple[int, ...] = (1, 1, 1)
+    max_seats: int = 512  # seats scored per part (the most-voted; docs/SCANET.md)
     # training
     lr: float = 1e-3
     weight_decay: float = 1e-4
@@ -52,6 +53,7 @@ class ScanetConfig:
     alpha: float = 1.0  # position loss weight
     beta: float = 1.0  # rotation loss weight
     gamma: float = 0.5  # status loss weight
+    delta: float = 1.0  # seat loss weight
     threads: int = 2  # torch CPU threads (fixed, for determinism)
 
     def __post_init__(self) -> None:
@@ -70,6 +72,8 @@ class ScanetConfig:
             problems.append(f"d_model {self.d_model} must be a multiple of 4 and of heads")
         if len(self.resnet_widths) != len(self.resnet_blocks):
             problems.append("resnet_widths and resnet_blocks differ in length")
+        if self.max_seats < 1:
+            problems.append(f"max_seats {self.max_seats} must be >= 1")
         if len(self.hourglass) < 2 or self.stacks < 1 or self.decoder_layers < 1:
             problems.append("need >= 2 hourglass dims, >= 1 stack, >= 1 decoder layer")
         if problems:

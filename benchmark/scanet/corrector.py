@@ -3,8 +3,9 @@
 All parts of a step go through the network in one forward pass (one example, every part a
 query), on CUDA when present. The inputs are built exactly as for training (data.prepare):
 the manual image, the render of the assembler's step (`assembly_image`), the occupancy before
-and after it (`voxels`), and each part rendered alone at its assembler pose and cropped as the
-dataset's part images were (the harness's renderer, at the checkpoint's dataset crop size).
+and after it (`voxels`), each part rendered alone at its assembler pose and cropped as the
+dataset's part images were (the harness's renderer, at the checkpoint's dataset crop size),
+and each part's seats on the view's shape before the step (the corrected shape so far).
 """
 
 from __future__ import annotations
@@ -17,13 +18,14 @@ from benchmark.errors import BenchError
 from legoeca.assembly import Placement
 
 from .data import PartTable, _chw, collate, pixel_index, prepare
-from .policy import PartHeads, correct_parts
+from .policy import POLICIES, correct_parts, part_heads
 from .train import load_model, pick_device
 
 
 class ScanetCorrector:
     """The trained SCANet of `env.options["checkpoint"]`, with the paper's policy (optional
-    `env.options["threshold"]` on P(not correct))."""
+    `env.options["threshold"]` on P(not correct), or `env.options["policy"]`, one of
+    `POLICIES`)."""
 
     name = "scanet"
     needs: frozenset[str] = frozenset({"assembly_image", "voxels"})
@@ -37,6 +39,9 @@ class ScanetCorrector:
             raise BenchError("scanet needs a renderer (it renders each part's image)")
         threshold = options.get("threshold")
         self.threshold = None if threshold in (None, "") else float(threshold)
+        self.policy = str(options.get("policy") or "paper")
+        if self.policy not in POLICIES:
+            raise BenchError(f"scanet policy {self.policy!r}: not one of {', '.join(POLICIES)}")
         self.env = env
         self.device = pick_device()
         self.model, state = load_model(path, self.device)
@@ -74,6 +79,7 @@ class ScanetCorrector:
             occupancy_after=view.voxels[1],
             pixels=self._pixel_index(view),
             camera=view.camera,
+            shape=view.shape,
             part_ids=[p.part_id for p in view.parts],
             predicted=[p.pose for p in view.parts],
         )
@@ -82,10 +88,9 @@ class ScanetCorrector:
         # would warn on every convolution; torch falls back to its other CPU convolution kernels
         with torch.no_grad(), torch.backends.nnpack.flags(enabled=False):
             last = self.model(batch)[-1]
-        probs = {k: v[0].float().softmax(-1).cpu().numpy() for k, v in last.items()}
-        heads = [
-            PartHeads(*(probs[k][i] for k in ("status", "rotation", "x", "y", "z")))
-            for i in range(len(view.parts))
-        ]
+        probs = {k: v.float().softmax(-1).cpu().numpy() for k, v in last.items()}
+        seats, seat_mask = item["seats"][None].numpy(), item["seat_mask"][None].numpy()
+        heads = [part_heads(probs, seats, seat_mask, 0, i) for i in range(len(view.parts))]
         parts = [catalog[p.part_id] for p in view.parts]
-        return correct_parts(parts, [p.pose for p in view.parts], heads, self.threshold)
+        poses = [p.pose for p in view.parts]
+        return correct_parts(parts, poses, heads, self.threshold, self.policy)

@@ -6,8 +6,9 @@ One prepared example holds `manual_image`, `render` (3, S, S) uint8; `shape_befo
 cell centre projects, -1 outside); per part `part_type`, `part_yaw` (P,) int64, `pose6` (P, 6),
 `crops` (P, 3, c, c) uint8, `predicted` (P, 4) (x, y, z, yaw), `predicted_bins` (P, 3) int64
 (its position bins), `part_uv` (P, 2) float32 (its reference point: where the centre of the
-part at that pose falls in the image, in [-1, 1] inside the view); and, when labelled, the
-`correct` poses (P, 4) and the `status`, `rotation` (P,) and `position` (P, 3) targets.
+part at that pose falls in the image, in [-1, 1] inside the view); per part and seat the
+`seat_tensors` (its seats on the shape before the step); and, when labelled, the `correct`
+poses (P, 4), the `status`, `rotation`, `seat_target` (P,) and `position` (P, 3) targets.
 """
 
 from __future__ import annotations
@@ -20,12 +21,13 @@ import torch.nn.functional as F
 from torch.utils.data import Dataset
 
 from benchmark.errors import BenchError
-from legoeca.assembly import GRID_ORIGIN, VOXEL_LDU, Pose, part_grid
+from legoeca.assembly import GRID_ORIGIN, STATUSES, VOXEL_LDU, Assembly, Pose, part_grid
 from legoeca.camera import Camera
 from legoeca.parts import Catalog, Part
 
 from .config import PART_GRID, ScanetConfig
 from .lattice import fold_yaw, pose6, pose_bins
+from .seats import part_seats, seat_index, with_current
 
 PER_PART = (
     "part_type",
@@ -39,8 +41,11 @@ PER_PART = (
     "status",
     "rotation",
     "position",
+    "seat_target",
 )
-PAD = {"status": -1, "rotation": -1, "position": -1}
+# per part and per seat (P, C, ...): padded in both dimensions
+PER_SEAT = ("seats", "seat_mask", "seat_uv", "seat_colours", "seat_same")
+PAD = {"status": -1, "rotation": -1, "position": -1, "seat_target": -1}
 
 
 class PartTable:
@@ -89,21 +94,60 @@ def pixel_index(camera: Camera, config: ScanetConfig) -> np.ndarray:
 
 def part_centre_ldu(part: Part, pose: Pose) -> np.ndarray:
     """The centre of a part's body (the box around its voxels) at a pose, in world LDU."""
-    cells = part.voxels_at(pose.yaw)
-    hx, y, hz = pose.half
-    mid = (cells.min(0) + cells.max(0) + 1) / 2.0 + (hx, 2 * y, hz)
-    return mid * VOXEL_LDU
+    return centres_ldu(part, np.array([[*pose.half, pose.yaw]]))[0]
+
+
+def _box(part: Part) -> tuple[np.ndarray, np.ndarray]:
+    """The corners (4, 3) of the box around the part's voxels at each yaw, in voxel units."""
+    lo = np.stack([part.voxels_at(yaw).min(0) for yaw in range(4)]).astype(float)
+    hi = np.stack([part.voxels_at(yaw).max(0) + 1 for yaw in range(4)]).astype(float)
+    return lo, hi
+
+
+def _offsets(rows: np.ndarray) -> np.ndarray:
+    """Lattice rows (C, 4) as voxel offsets (C, 3)."""
+    return np.column_stack([rows[:, 0], 2 * rows[:, 1], rows[:, 2]])
+
+
+def centres_ldu(part: Part, rows: np.ndarray) -> np.ndarray:
+    """`part_centre_ldu` of many lattice rows (C, 4) (hx, y, hz, yaw) at once, (C, 3)."""
+    rows = np.asarray(rows).reshape(-1, 4)
+    lo, hi = _box(part)
+    return ((lo + hi)[rows[:, 3] % 4] / 2.0 + _offsets(rows)) * VOXEL_LDU
+
+
+# where a seat's top face is looked at: its centre and four points halfway to its corners
+TOP_POINTS = np.array([[0.0, 0.0], [-0.5, -0.5], [-0.5, 0.5], [0.5, -0.5], [0.5, 0.5]])
+
+
+def top_points_ldu(part: Part, rows: np.ndarray) -> np.ndarray:
+    """The `TOP_POINTS` of the top face of the part's body box at lattice rows (C, 4), in
+    world LDU, (C, K, 3): the face a manual's raised camera sees best."""
+    rows = np.asarray(rows).reshape(-1, 4)
+    lo, hi = _box(part)
+    mid, half = (lo + hi) / 2.0, (hi - lo) / 2.0
+    k = len(TOP_POINTS)
+    local = np.repeat(mid[:, None], k, 1)
+    local[:, :, 0] += TOP_POINTS[None, :, 0] * half[:, None, 0]
+    local[:, :, 2] += TOP_POINTS[None, :, 1] * half[:, None, 2]
+    local[:, :, 1] = hi[:, None, 1]
+    return (local[rows[:, 3] % 4] + _offsets(rows)[:, None]) * VOXEL_LDU
+
+
+def image_uv(camera: Camera, points_ldu: np.ndarray) -> np.ndarray:
+    """World points (N, 3) projected by `camera` as (u, v) in [-1, 1] inside the view (x right,
+    y down; `grid_sample(align_corners=False)`), (N, 2) float32."""
+    if len(points_ldu) == 0:
+        return np.zeros((0, 2), np.float32)
+    px, _ = camera.project(points_ldu)
+    size = np.array([camera.width, camera.height], float)
+    return (px / size * 2.0 - 1.0).astype(np.float32)
 
 
 def part_uv(camera: Camera, parts: Sequence[Part], poses: Sequence[Pose]) -> np.ndarray:
-    """Each part's reference point (P, 2): its centre at its pose projected by `camera`, as
-    (u, v) in [-1, 1] inside the view (x right, y down; `grid_sample(align_corners=False)`)."""
-    if not parts:
-        return np.zeros((0, 2), np.float32)
-    centres = np.stack([part_centre_ldu(p, q) for p, q in zip(parts, poses, strict=True)])
-    px, _ = camera.project(centres)
-    size = np.array([camera.width, camera.height], float)
-    return (px / size * 2.0 - 1.0).astype(np.float32)
+    """Each part's reference point (P, 2): its centre at its pose, as `image_uv`."""
+    centres = [part_centre_ldu(p, q) for p, q in zip(parts, poses, strict=True)]
+    return image_uv(camera, np.array(centres).reshape(-1, 3))
 
 
 def resize(images: torch.Tensor, side: int) -> torch.Tensor:
@@ -131,13 +175,15 @@ def prepare(
     occupancy_after: np.ndarray,
     pixels: torch.Tensor,
     camera: Camera,
+    shape: Assembly,
     part_ids: Sequence[str],
     predicted: Sequence[Pose],
     correct: Sequence[Pose] | None = None,
     statuses: Sequence[int] | None = None,
 ) -> dict:
     """One example as SCANet's tensors (images (3, H, W) / crops (P, 3, h, w) uint8; `camera`
-    is the manual's, which drew the images)."""
+    is the manual's, which drew the images; `shape` is the shape before the step, whose free
+    connection points give each part's seats)."""
     s = config.image_size
     parts = [table.catalog[p] for p in part_ids]
     item = {
@@ -156,6 +202,11 @@ def prepare(
         "predicted_bins": _bins(predicted),
         "part_uv": torch.from_numpy(part_uv(camera, parts, predicted)),
     }
+    seats = [
+        with_current(part_seats(shape, p, config.max_seats), p, q)
+        for p, q in zip(parts, predicted, strict=True)
+    ]
+    item.update(seat_tensors(camera, parts, predicted, seats, (manual_image, render)))
     if correct is not None and statuses is not None:
         item["correct"] = _rows(correct)
         item["status"] = torch.tensor(list(statuses), dtype=torch.int64)
@@ -164,7 +215,49 @@ def prepare(
             dtype=torch.int64,
         )
         item["position"] = _bins(correct)
+        item["seat_target"] = torch.tensor(
+            [
+                0 if STATUSES[st] in ("correct", "rotation") else seat_index(t, p, c)
+                for t, p, c, st in zip(seats, parts, correct, statuses, strict=True)
+            ],
+            dtype=torch.int64,
+        )
     return item
+
+
+def seat_tensors(
+    camera: Camera,
+    parts: Sequence[Part],
+    predicted: Sequence[Pose],
+    seats: Sequence[np.ndarray],
+    images: Sequence[torch.Tensor],
+) -> dict:
+    """Each part's seats padded to the example's largest count C (at least 1): `seats`
+    (P, C, 4) int64, `seat_mask` (P, C) bool, `seat_uv` (P, C, 2) (the seated part's centre in
+    the image), `seat_colours` (P, C, K, 3 * len(images)) uint8 (each full-size image (3, H, W)
+    read bilinearly at the seat's `TOP_POINTS`) and `seat_same` (P, C) int64 (1 where the seat
+    is the assembler's position)."""
+    n = max([len(t) for t in seats] + [1])
+    k = len(TOP_POINTS)
+    rows = np.zeros((len(parts), n, 4), np.int64)
+    mask = np.zeros((len(parts), n), bool)
+    uv = np.zeros((len(parts), n, 2), np.float32)
+    top = np.zeros((len(parts), n, k, 2), np.float32)
+    same = np.zeros((len(parts), n), np.int64)
+    for i, (part, pose, t) in enumerate(zip(parts, predicted, seats, strict=True)):
+        rows[i, : len(t)], mask[i, : len(t)] = t, True
+        uv[i, : len(t)] = image_uv(camera, centres_ldu(part, t))
+        top[i, : len(t)] = image_uv(camera, top_points_ldu(part, t).reshape(-1, 3)).reshape(
+            -1, k, 2
+        )
+        same[i, : len(t)] = (t[:, :3] == np.array(pose.half)).all(1)
+    return {
+        "seats": torch.from_numpy(rows),
+        "seat_mask": torch.from_numpy(mask),
+        "seat_uv": torch.from_numpy(uv),
+        "seat_colours": _read_colours(images, torch.from_numpy(top)),
+        "seat_same": torch.from_numpy(same),
+    }
 
 
 def _bins(poses: Sequence[Pose]) -> torch.Tensor:
@@ -175,9 +268,23 @@ def _rows(poses: Sequence[Pose]) -> torch.Tensor:
     return torch.tensor([p.to_list() for p in poses], dtype=torch.float32).reshape(-1, 4)
 
 
+def _read_colours(images: Sequence[torch.Tensor], uv: torch.Tensor) -> torch.Tensor:
+    """Images (3, H, W) uint8 read bilinearly at points uv (..., 2) in [-1, 1], side by side:
+    (..., 3 * len(images)) uint8 (white outside the image, like the background)."""
+    grid = uv.reshape(1, 1, -1, 2)
+    out = []
+    for image in images:
+        x = image[None].float()
+        read = F.grid_sample(x - 255.0, grid, mode="bilinear", align_corners=False) + 255.0
+        out.append(read[0, :, 0].T)
+    rgb = torch.cat(out, -1).round().clamp(0, 255).to(torch.uint8)
+    return rgb.reshape(*uv.shape[:-1], -1)
+
+
 def collate(items: list[dict]) -> dict:
-    """Stack examples; per-part fields are padded to the largest count and `part_mask` (B, P)
-    is True on real parts (padding never reaches a loss or a real part's output)."""
+    """Stack examples; per-part fields are padded to the largest count (and per-seat fields to
+    the largest seat count), `part_mask` (B, P) is True on real parts and `seat_mask` on real
+    seats (padding never reaches a loss or a real part's output)."""
     n = max(len(it["part_type"]) for it in items)
     out: dict = {}
     for key in ("manual_image", "render", "shape_before", "shape_after", "pixel_index"):
@@ -190,6 +297,14 @@ def collate(items: list[dict]) -> dict:
             t = it[key]
             pad = torch.full((n - len(t), *t.shape[1:]), PAD.get(key, 0), dtype=t.dtype)
             rows.append(torch.cat([t, pad]))
+        out[key] = torch.stack(rows)
+    c = max(it["seats"].shape[1] for it in items)
+    for key in PER_SEAT:
+        rows = []
+        for it in items:
+            t = it[key]
+            pad = (0, 0) * (t.dim() - 2) + (0, c - t.shape[1], 0, n - t.shape[0])
+            rows.append(F.pad(t, pad))
         out[key] = torch.stack(rows)
     out["part_mask"] = torch.stack([torch.arange(n) < len(it["part_type"]) for it in items])
     return out
@@ -207,10 +322,9 @@ class ScanetDataset(Dataset):
 
         self.config, self.table = config, table
         self.examples = LegoEcaDataset(folder, split=split)
-        self.cameras = {
-            e.index: e.manual.camera for e in open_dataset(folder).manual_entries(split)
-        }
+        self.manuals = {e.index: e.manual for e in open_dataset(folder).manual_entries(split)}
         self._pixels: dict[int, torch.Tensor] = {}
+        self._shape: tuple[tuple[int, int], Assembly] | None = None
         self._cache: dict[int, dict] | None = {} if cache else None
 
     def __len__(self) -> int:
@@ -218,9 +332,17 @@ class ScanetDataset(Dataset):
 
     def pixels(self, manual_index: int) -> torch.Tensor:
         if manual_index not in self._pixels:
-            cam = self.cameras[manual_index]
+            cam = self.manuals[manual_index].camera
             self._pixels[manual_index] = torch.from_numpy(pixel_index(cam, self.config))
         return self._pixels[manual_index]
+
+    def shape_before(self, manual_index: int, step: int) -> Assembly:
+        """The true shape before a step: where the dataset's assembler started from (the last
+        one is kept: a step's examples are read one after another, and a 130³ grid is large)."""
+        key = (manual_index, step)
+        if self._shape is None or self._shape[0] != key:
+            self._shape = (key, self.manuals[manual_index].shape_before(step, self.table.catalog))
+        return self._shape[1]
 
     def __getitem__(self, k: int) -> dict:
         if self._cache is not None and k in self._cache:
@@ -237,7 +359,8 @@ class ScanetDataset(Dataset):
             occupancy_before=raw["occupancy_before"].numpy(),
             occupancy_after=raw["occupancy_after"].numpy(),
             pixels=self.pixels(raw["manual_index"]),
-            camera=self.cameras[raw["manual_index"]],
+            camera=self.manuals[raw["manual_index"]].camera,
+            shape=self.shape_before(raw["manual_index"], raw["step"]),
             part_ids=raw["part_ids"],
             predicted=pred,
             correct=corr,

@@ -1,8 +1,10 @@
-"""SCANet's loss (docs/SCANET.md): alpha * CE(x + y + z) + beta * CE(yaw) + gamma * CE(status),
-on every decoder layer's heads, averaged over the layers. The status term covers every real
-part; the position term the parts whose position is wrong (status position or both) and the
-rotation term those whose yaw is wrong (rotation or both): the policy reads a pose head only
-when the status says that part of the pose is wrong, so that is the question each head learns."""
+"""SCANet's loss (docs/SCANET.md): alpha * CE(x + y + z) + beta * CE(yaw) + gamma * CE(status)
++ delta * CE(seat), on every decoder layer's heads, averaged over the layers. The status term
+covers every real part; the position term the parts whose position is wrong (status position
+or both) and the rotation term those whose yaw is wrong (rotation or both): the policy reads a
+pose head only when the status says that part of the pose is wrong, so that is the question
+each head learns. The seat term covers every part whose true position is one of its seats:
+row 0, the assembler's own, for the parts whose position is right."""
 
 from __future__ import annotations
 
@@ -34,8 +36,21 @@ def layer_loss(out: dict, batch: dict, config: ScanetConfig) -> dict[str, torch.
     position = sum(_ce(out[axis][pos_m], pos[:, i]) for i, axis in enumerate("xyz"))
     rotation = _ce(out["rotation"][rot_m], batch["rotation"][rot_m])
     status_loss = _ce(out["status"][m], status[m])
-    total = config.alpha * position + config.beta * rotation + config.gamma * status_loss
-    return {"loss": total, "position": position, "rotation": rotation, "status": status_loss}
+    seat_m = m & (batch["seat_target"] >= 0)
+    seat = _ce(out["seats"][seat_m], batch["seat_target"][seat_m])
+    total = (
+        config.alpha * position
+        + config.beta * rotation
+        + config.gamma * status_loss
+        + config.delta * seat
+    )
+    return {
+        "loss": total,
+        "position": position,
+        "rotation": rotation,
+        "status": status_loss,
+        "seat": seat,
+    }
 
 
 def scanet_loss(outputs: list[dict], batch: dict, config: ScanetConfig) -> dict[str, torch.Tensor]:

@@ -4,8 +4,8 @@ DETR-style transformer with padding masked, and the status / rotation / position
 `Scanet(config, table)(batch)` returns one dict of logits per decoder layer (the last is the
 answer; the others feed the auxiliary losses): `status` (B, P, 4), `rotation` (B, P, 4),
 `x`, `y`, `z` (B, P, 130) (the position head predicts offsets from the assembler's bins, gathered
-into absolute bins). Padded parts are never encoded, never attended to, and their
-rows are meaningless.
+into absolute bins), and `seats` (B, P, C) (one score per seat, `SEAT_PAD` on padded seats).
+Padded parts are never encoded, never attended to, and their rows are meaningless.
 """
 
 from __future__ import annotations
@@ -26,10 +26,11 @@ from legoeca.nets import (
 )
 
 from .config import GRID, ScanetConfig
-from .data import PartTable
+from .data import TOP_POINTS, PartTable
 
 N_STATUS = 4
 N_YAWS = 4
+SEAT_PAD = -1e4  # the score of a padded seat: no softmax weight, finite in bfloat16
 
 
 def sine_encoding(t: torch.Tensor, dim: int) -> torch.Tensor:
@@ -70,6 +71,13 @@ def relative_to_absolute(rel: torch.Tensor, bins: torch.Tensor) -> torch.Tensor:
     .. GRID - 1, as absolute bin logits (..., GRID): bin b gets rel[b - bins + GRID - 1]."""
     index = torch.arange(GRID, device=rel.device) - bins[..., None] + (GRID - 1)
     return rel.gather(-1, index)
+
+
+def part_colour(crops: torch.Tensor) -> torch.Tensor:
+    """The mean colour (N, 3) of each crop's part pixels (N, 3, h, w) in [0, 1]: the pixels
+    that are not the white background (black when a crop shows no part)."""
+    part = (crops < 0.98).any(1, keepdim=True).to(crops.dtype)
+    return (crops * part).sum((2, 3)) / part.sum((2, 3)).clamp(min=1.0)
 
 
 def _mlp(din: int, dhid: int, dout: int) -> nn.Sequential:
@@ -117,6 +125,14 @@ class Scanet(nn.Module):
         self.rotation_head = _mlp(c.d_model, c.d_model, N_YAWS)
         # relative to the assembler's bin (our addition, docs/SCANET.md)
         self.position_head = _mlp(c.d_model, c.d_model, 3 * (2 * GRID - 1))
+        # seat head (our addition, docs/SCANET.md): each seat's image evidence, its yaw and
+        # whether it is the assembler's position, scored against the part's query
+        self.seat_features = nn.Linear(2 * c.feature_dim, c.d_model)
+        self.seat_colours = _mlp(4 * 3 * len(TOP_POINTS), c.d_model, c.d_model)
+        self.seat_yaw = nn.Embedding(N_YAWS, c.d_model)
+        self.seat_same = nn.Embedding(2, c.d_model)
+        self.seat_query = nn.Linear(c.d_model, c.d_model)
+        self.seat_score = nn.Sequential(nn.ReLU(inplace=True), nn.Linear(c.d_model, 1))
 
     # -- pieces ---------------------------------------------------------------------------------
     def _branch(self, image: torch.Tensor, shape: torch.Tensor, batch: dict, code) -> torch.Tensor:
@@ -138,9 +154,10 @@ class Scanet(nn.Module):
         full[mask] = codes
         return full.sum(1) / mask.sum(1, keepdim=True).clamp(min=1)
 
-    def _queries(self, batch: dict, features: torch.Tensor) -> torch.Tensor:
+    def _queries(self, batch: dict, features: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Component features (B, P, d_model), with each part's reference point (`features`:
-        the difference extractor's input); padded rows stay zero and are never encoded."""
+        the difference extractor's input), and each part's colour (B, P, 3), read off its crop;
+        padded rows stay zero and are never encoded."""
         mask = batch["part_mask"]
         grids = self.part_grids[4 * batch["part_type"][mask] + batch["part_yaw"][mask]]
         shape_pose = self.part_voxels(grids) + self.pose(batch["pose6"][mask])
@@ -151,7 +168,28 @@ class Scanet(nn.Module):
         feats = feats + self.reference_position(sine_points(uv[mask], self.config.d_model))
         full = feats.new_zeros(*mask.shape, feats.shape[-1])
         full[mask] = feats
-        return full
+        colour = feats.new_zeros(*mask.shape, 3)
+        colour[mask] = part_colour(crops)
+        return full, colour
+
+    def _seats(self, batch: dict, features: torch.Tensor, colour: torch.Tensor) -> torch.Tensor:
+        """Seat features (B, P, C, d_model): `features` (the difference extractor's input)
+        sampled where the seated part's centre falls, its sine encoding, yaw and sameness,
+        and the colours of both images on its top face next to the part's `colour` (B, P, 3)."""
+        b, p, c = batch["seat_mask"].shape
+        uv = batch["seat_uv"]
+        sampled = sample_at(features, uv.reshape(b, p * c, 2)).reshape(b, p, c, -1)
+        where = sine_points(uv.reshape(-1, 2), self.config.d_model).reshape(b, p, c, -1)
+        seen = batch["seat_colours"].float() / 255.0  # (B, P, C, K, 6): manual, render
+        tint = colour[:, :, None, None]
+        looks = [seen[..., :3], seen[..., 3:], seen[..., :3] - tint, seen[..., 3:] - tint]
+        return (
+            self.seat_features(sampled)
+            + self.seat_colours(torch.cat(looks, -1).flatten(3))
+            + self.reference_position(where)
+            + self.seat_yaw(batch["seats"][..., 3])
+            + self.seat_same(batch["seat_same"])
+        )
 
     # -- forward --------------------------------------------------------------------------------
     def forward(self, batch: dict) -> list[dict]:
@@ -168,21 +206,24 @@ class Scanet(nn.Module):
         memory = diff.flatten(2).transpose(1, 2) + sine_positions(h, w, d, diff.device)
         for layer in self.encoder:
             memory = layer(memory)
-        x = self._queries(batch, both)
+        x, colour = self._queries(batch, both)
+        seats = self._seats(batch, both, colour)
         pad = ~batch["part_mask"]
         outputs = []
         for layer in self.decoder:
             x = layer(x, memory, tgt_key_padding_mask=pad)
-            outputs.append(self._heads(self.decoder_norm(x), batch["predicted_bins"]))
+            outputs.append(self._heads(self.decoder_norm(x), batch, seats))
         return outputs
 
-    def _heads(self, x: torch.Tensor, bins: torch.Tensor) -> dict:
+    def _heads(self, x: torch.Tensor, batch: dict, seats: torch.Tensor) -> dict:
         rel = self.position_head(x).reshape(*x.shape[:2], 3, 2 * GRID - 1)
-        pos = relative_to_absolute(rel, bins)
+        pos = relative_to_absolute(rel, batch["predicted_bins"])
+        seat = self.seat_score(self.seat_query(x)[:, :, None] + seats)[..., 0]
         return {
             "status": self.status_head(x),
             "rotation": self.rotation_head(x),
             "x": pos[:, :, 0],
             "y": pos[:, :, 1],
             "z": pos[:, :, 2],
+            "seats": seat.masked_fill(~batch["seat_mask"], SEAT_PAD),
         }

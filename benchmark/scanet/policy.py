@@ -1,11 +1,18 @@
 """The correction policy (the paper's; docs/SCANET.md): from head outputs to (status, pose).
 
 A part predicted `correct` keeps the assembler's pose; `position` replaces its position,
-`rotation` its yaw, `both` both. Positions come from the per-axis argmax (y over whole-plate
-bins only), so they are lattice poses; a predicted yaw equivalent to the assembler's under the
-part's symmetry keeps the assembler's, any other folds to its class representative. With
-`threshold` set, a part is called wrong only when P(not correct) >= threshold (off by
-default: the argmax status, as in the paper).
+`rotation` its yaw, `both` both. A new position is the best of the part's seats (our addition)
+that fits the status: for `position` a seat at the assembler's yaw class, for `both` one at
+another yaw class (scored jointly with the rotation head), never the assembler's position.
+Without such a seat, the paper's per-axis argmax (y over whole-plate bins only) gives it, so
+it is always a lattice pose. A predicted yaw equivalent to the assembler's under the part's
+symmetry keeps the assembler's, any other folds to its class representative. With
+`threshold` set, a part is called wrong only when P(not correct) >= threshold.
+
+Two other policies read the seat head (docs/SCANET.md): `seat-check` moves a position only
+when the seat head gives the new seat more probability than keeping the assembler's
+position; `seats` lets the seat head alone decide (its most likely seat: row 0 keeps the
+position). The default is the paper's.
 """
 
 from __future__ import annotations
@@ -20,17 +27,38 @@ from legoeca.parts.catalog import Part
 
 from .lattice import ORIGIN, bins_pose, fold_yaw
 
+POLICIES = ("paper", "seat-check", "seats")
+
 
 @dataclass(frozen=True)
 class PartHeads:
-    """One part's head outputs as probabilities (or any scores that argmax the same way):
-    `status` (4,), `rotation` (4,), `x`, `y`, `z` (130,) each."""
+    """One part's head outputs as probabilities: `status` (4,), `rotation` (4,), `x`, `y`, `z`
+    (130,) each, and optionally the part's seats with the seat head's probabilities."""
 
     status: np.ndarray
     rotation: np.ndarray
     x: np.ndarray
     y: np.ndarray
     z: np.ndarray
+    seats: np.ndarray | None = None  # (C, 4) lattice rows (hx, y, hz, yaw)
+    seat: np.ndarray | None = None  # (C,) their probabilities
+
+    @property
+    def has_seats(self) -> bool:
+        return self.seats is not None and self.seat is not None and len(self.seats) > 0
+
+
+def part_heads(
+    probs: dict[str, np.ndarray], seats: np.ndarray, seat_mask: np.ndarray, b: int, p: int
+) -> PartHeads:
+    """Part p of example b from a batch's softmaxed head outputs (B, P, ...) and its padded
+    `seats` (B, P, C, 4) / `seat_mask` (B, P, C)."""
+    real = seat_mask[b, p]
+    return PartHeads(
+        *(probs[k][b, p] for k in ("status", "rotation", "x", "y", "z")),
+        seats=seats[b, p][real],
+        seat=probs["seats"][b, p][real],
+    )
 
 
 def decide_status(status: np.ndarray, threshold: float | None = None) -> str:
@@ -51,13 +79,78 @@ def best_position(heads: PartHeads) -> tuple[int, int, int]:
     return int(np.argmax(heads.x)), int(np.argmax(y)), int(np.argmax(heads.z))
 
 
+def best_seat(part: Part, current: Pose, heads: PartHeads, status: str) -> Pose | None:
+    """The most likely seat for a part whose position is wrong: at the assembler's yaw class
+    for `position`, at another one for `both` (seat and yaw probabilities multiplied); never
+    at the assembler's position. None when no seat fits."""
+    if not heads.has_seats:
+        return None
+    rows = np.asarray(heads.seats)
+    same_yaw = np.array([part.yaws_equivalent(int(y), current.yaw) for y in rows[:, 3]])
+    moved = (rows[:, :3] != np.array(current.half)).any(1)
+    fits = moved & (same_yaw if status == "position" else ~same_yaw)
+    if not fits.any():
+        return None
+    with np.errstate(divide="ignore"):
+        score = np.log(np.asarray(heads.seat, float))
+        if status == "both":
+            score = score + np.log(np.asarray(heads.rotation, float))[rows[:, 3]]
+    score = np.where(fits, score, -np.inf)
+    row = rows[int(np.argmax(score))]
+    yaw = current.yaw if status == "position" else int(row[3])
+    return Pose.from_half(int(row[0]), int(row[1]), int(row[2]), yaw)
+
+
+def keeps_position(heads: PartHeads, current: Pose, move: Pose) -> bool:
+    """Whether the seat head gives keeping the assembler's position at least the probability
+    of moving to `move` (False without seats, or when `current` is not among them)."""
+    if not heads.has_seats:
+        return False
+    rows, p = np.asarray(heads.seats), np.asarray(heads.seat, float)
+    here = (rows[:, :3] == np.array(current.half)).all(1)
+    there = (rows[:, :3] == np.array(move.half)).all(1)
+    return bool(here.any()) and p[here].max() >= (p[there].max() if there.any() else 0.0)
+
+
+def seat_decision(part: Part, current: Pose, heads: PartHeads) -> tuple[str, Pose] | None:
+    """The `seats` policy: the seat head's most likely seat, with the status it implies
+    (None without seats)."""
+    if not heads.has_seats:
+        return None
+    row = np.asarray(heads.seats)[int(np.argmax(heads.seat))]
+    moved = tuple(int(v) for v in row[:3]) != current.half
+    turned = not part.yaws_equivalent(int(row[3]), current.yaw)
+    yaw = int(row[3]) if turned else current.yaw
+    status = STATUSES[int(moved) + 2 * int(turned)]
+    return status, Pose.from_half(int(row[0]), int(row[1]), int(row[2]), yaw)
+
+
 def correct_part(
-    part: Part, current: Pose, heads: PartHeads, threshold: float | None = None
+    part: Part,
+    current: Pose,
+    heads: PartHeads,
+    threshold: float | None = None,
+    policy: str = "paper",
 ) -> tuple[str, Pose]:
-    """The (status, pose) the policy gives one part whose assembler pose is `current`."""
+    """The (status, pose) `policy` gives one part whose assembler pose is `current`."""
+    if policy not in POLICIES:
+        raise ValueError(f"unknown SCANet policy {policy!r} (not one of {', '.join(POLICIES)})")
+    if policy == "seats":
+        decided = seat_decision(part, current, heads)
+        if decided is not None:
+            return decided
     status = decide_status(heads.status, threshold)
     if status == "correct":
         return status, current
+    if status in ("position", "both"):
+        seat = best_seat(part, current, heads, status)
+        checked = policy == "seat-check"
+        if seat is not None and checked and keeps_position(heads, current, seat):
+            if status == "position":
+                return "correct", current
+            return "rotation", Pose(current.x, current.y, current.z, seat.yaw)
+        if seat is not None:
+            return status, seat
     yaw = int(np.argmax(heads.rotation))
     if status in ("rotation", "both") and not part.yaws_equivalent(yaw, current.yaw):
         yaw = fold_yaw(part, yaw)
@@ -74,6 +167,10 @@ def correct_parts(
     current: Sequence[Pose],
     heads: Sequence[PartHeads],
     threshold: float | None = None,
+    policy: str = "paper",
 ) -> list[tuple[str, Pose]]:
     """The policy applied to every part of a step."""
-    return [correct_part(p, c, h, threshold) for p, c, h in zip(parts, current, heads, strict=True)]
+    return [
+        correct_part(p, c, h, threshold, policy)
+        for p, c, h in zip(parts, current, heads, strict=True)
+    ]

@@ -1,11 +1,12 @@
 """Train SCANet on a generated dataset (docs/SCANET.md): `legoeca-bench train scanet ...`.
 
 Each epoch: a seeded shuffle of the train split, AdamW with gradient accumulation, then the
-val split (losses, status accuracy next to the majority-class share, position / rotation
-accuracy on the parts that are wrong there, and the share of parts the policy leaves correct
-next to the assembler's share). `RUN/log.csv`, `RUN/curves.png` and `RUN/last.pt` are
-rewritten after every epoch (the checkpoint atomically), `RUN/best.pt` when the val loss is the
-lowest so far. `--resume` continues from `RUN/last.pt` bit for bit on CPU.
+val split (losses, status accuracy next to the majority-class share, position (SimCC argmax,
+best seat) and rotation accuracy on the parts that are wrong there, and the share of parts the
+policies leave correct, next to the assembler's share).
+`RUN/log.csv`, `RUN/curves.png` and `RUN/last.pt` are rewritten after every epoch (the
+checkpoint atomically), `RUN/best.pt` when the val loss is the lowest so far. `--resume`
+continues from `RUN/last.pt` bit for bit on CPU.
 """
 
 from __future__ import annotations
@@ -31,10 +32,10 @@ from .config import ScanetConfig
 from .data import PartTable, ScanetDataset, check_split, collate
 from .loss import scanet_loss
 from .model import Scanet
-from .policy import PartHeads, best_position, correct_part
+from .policy import POLICIES, best_position, best_seat, correct_part, part_heads
 
 CHECKPOINT_FORMAT = "legoeca-scanet"
-CHECKPOINT_VERSION = 2  # 2: reference points and the relative position head
+CHECKPOINT_VERSION = 3  # 2: reference points and the relative position head; 3: the seat head
 LOG_COLUMNS = (
     "epoch",
     "train_loss",
@@ -43,7 +44,10 @@ LOG_COLUMNS = (
     "val_majority_acc",
     "val_position_acc_wrong",
     "val_rotation_acc_wrong",
+    "val_seat_acc_wrong",
     "val_policy_acc",
+    "val_seat_check_acc",
+    "val_seats_policy_acc",
     "val_assembler_acc",
     "seconds",
 )
@@ -170,7 +174,8 @@ def evaluate(model: Scanet, dataset, config: ScanetConfig, device: torch.device)
     ids = dataset.table.ids
     losses, n_batches = 0.0, 0
     counts = dict.fromkeys(STATUSES, 0)
-    hit = {"status": 0, "pos": 0, "pos_n": 0, "rot": 0, "rot_n": 0, "policy": 0, "asm": 0}
+    keys = ("status", "pos", "pos_n", "seat", "rot", "rot_n", *POLICIES, "asm")
+    hit = dict.fromkeys(keys, 0)
     for start in range(0, len(dataset), config.batch_size):
         batch = collate(
             [dataset[i] for i in range(start, min(start + config.batch_size, len(dataset)))]
@@ -184,25 +189,40 @@ def evaluate(model: Scanet, dataset, config: ScanetConfig, device: torch.device)
         mask = batch["part_mask"].cpu().numpy()
         cpu = {
             k: batch[k].cpu().numpy()
-            for k in ("status", "rotation", "position", "predicted", "correct", "part_type")
+            for k in (
+                "status",
+                "rotation",
+                "position",
+                "predicted",
+                "correct",
+                "part_type",
+                "seats",
+                "seat_mask",
+            )
         }
         for b, p in zip(*np.nonzero(mask), strict=True):
-            heads = PartHeads(*(last[k][b, p] for k in ("status", "rotation", "x", "y", "z")))
+            heads = part_heads(last, cpu["seats"], cpu["seat_mask"], b, p)
             truth = int(cpu["status"][b, p])
+            part = catalog[ids[int(cpu["part_type"][b, p])]]
+            current = Pose.from_list(cpu["predicted"][b, p].tolist())
+            correct = Pose.from_list(cpu["correct"][b, p].tolist())
             counts[STATUSES[truth]] += 1
             hit["status"] += int(np.argmax(heads.status)) == truth
             hit["asm"] += truth == 0
             if STATUSES[truth] in ("position", "both"):
                 hit["pos_n"] += 1
                 hit["pos"] += best_position(heads) == tuple(int(v) for v in cpu["position"][b, p])
+                seat = best_seat(part, current, heads, STATUSES[truth])
+                hit["seat"] += seat is not None and pose_status(part, seat, correct) in (
+                    "correct",
+                    "rotation",
+                )
             if STATUSES[truth] in ("rotation", "both"):
                 hit["rot_n"] += 1
                 hit["rot"] += int(np.argmax(heads.rotation)) == int(cpu["rotation"][b, p])
-            part = catalog[ids[int(cpu["part_type"][b, p])]]
-            current = Pose.from_list(cpu["predicted"][b, p].tolist())
-            _, pose = correct_part(part, current, heads)
-            correct = Pose.from_list(cpu["correct"][b, p].tolist())
-            hit["policy"] += pose_status(part, pose, correct) == "correct"
+            for policy in POLICIES:
+                _, pose = correct_part(part, current, heads, policy=policy)
+                hit[policy] += pose_status(part, pose, correct) == "correct"
     n = max(sum(counts.values()), 1)
     return {
         k: float(v)
@@ -212,7 +232,10 @@ def evaluate(model: Scanet, dataset, config: ScanetConfig, device: torch.device)
             "val_majority_acc": max(counts.values()) / n,
             "val_position_acc_wrong": hit["pos"] / hit["pos_n"] if hit["pos_n"] else math.nan,
             "val_rotation_acc_wrong": hit["rot"] / hit["rot_n"] if hit["rot_n"] else math.nan,
-            "val_policy_acc": hit["policy"] / n,
+            "val_seat_acc_wrong": hit["seat"] / hit["pos_n"] if hit["pos_n"] else math.nan,
+            "val_policy_acc": hit["paper"] / n,
+            "val_seat_check_acc": hit["seat-check"] / n,
+            "val_seats_policy_acc": hit["seats"] / n,
             "val_assembler_acc": hit["asm"] / n,
         }.items()
     }
@@ -385,7 +408,7 @@ def plot_curves(out: Path, history: list[dict]) -> None:
     a.set_xlabel("epoch")
     a.set_title("loss")
     a.legend()
-    for key in LOG_COLUMNS[3:9]:
+    for key in LOG_COLUMNS[3:-1]:  # all but the seconds
         b.plot(ep, [r[key] for r in history], marker="o", label=key.removeprefix("val_"))
     b.set_xlabel("epoch")
     b.set_ylim(0, 1)

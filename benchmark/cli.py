@@ -205,6 +205,8 @@ def run(
     pool = ExecutorConfig(executor, workers, scheduler)
     if data is not None and n_manuals is not None:
         raise BenchError("give either --data DIR or --manuals N, not both")
+    checkpoint_path = None if checkpoint is None else str(checkpoint)
+    options = {"checkpoint": checkpoint_path, "threshold": threshold, "policy": policy}
     config = BenchConfig(
         corrector=model,
         assembler=assembler,
@@ -215,15 +217,7 @@ def run(
         seed=seed,
         workers=workers,
         isolation=isolation,
-        corrector_options={
-            k: v
-            for k, v in (
-                ("checkpoint", None if checkpoint is None else str(checkpoint)),
-                ("threshold", threshold),
-                ("policy", policy),
-            )
-            if v is not None
-        },
+        corrector_options={k: v for k, v in options.items() if v is not None},
     )
     if data is not None:
         if min_steps is not None or max_steps is not None:

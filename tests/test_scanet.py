@@ -482,6 +482,17 @@ def test_policy_takes_the_best_seat_that_fits_the_status():
     assert correct_part(asym, cur, spin, **seats_only) == ("rotation", Pose(1.5, 3, -2.0, 2))
     assert correct_part(two_fold, cur, spin, **seats_only) == ("rotation", Pose(1.5, 3, -2.0, 2))
     assert correct_part(asym, cur, empty, **seats_only) == correct_part(asym, cur, empty)
+    # seats with a threshold: a move needs P(not the assembler's pose) >= threshold, where the
+    # assembler's pose counts every seat at its position and an equivalent yaw
+    assert correct_part(asym, cur, sure, threshold=0.95, **seats_only) == ("correct", cur)
+    assert correct_part(asym, cur, sure, threshold=0.85, **seats_only)[0] == "position"
+    near = dataclasses.replace(
+        h, seats=np.array([[*here, 1], [*here, 3], [4, 2, 4, 1]]), seat=np.array([0.3, 0.3, 0.4])
+    )
+    moved = ("position", Pose(2, 2, 2, 1))
+    assert correct_part(asym, cur, near, threshold=0.5, **seats_only) == moved  # 0.7
+    assert correct_part(two_fold, cur, near, threshold=0.5, **seats_only) == ("correct", cur)
+    assert correct_part(two_fold, cur, near, **seats_only) == moved
     with pytest.raises(ValueError, match="unknown SCANet policy"):
         correct_part(asym, cur, h, policy="best")
 
@@ -545,6 +556,19 @@ def test_seat_tensors_pad_and_locate_the_seats():
     np.testing.assert_allclose(cols.numpy(), top[:, 0] - 0.5, atol=0.51)
     np.testing.assert_allclose(
         t["seat_uv"][0].numpy(), part_uv(cam, [parts[0]] * 2, [Pose(0, 1, 0, 0), Pose(2, 1, 0, 1)])
+    )
+    # with a blur, a point reads the mean of the box around it (pixel noise averages out)
+    noise = torch.from_numpy(np.random.default_rng(0).integers(0, 256, (3, 32, 64), np.uint8))
+    centre = torch.tensor([[(20.5 / 64) * 2 - 1, (10.5 / 32) * 2 - 1]])  # pixel (20, 10)
+    box = noise[:, 6:15, 16:25].float().mean((1, 2))
+    read = _read_colours([noise], centre, blur=9)[0].float()
+    np.testing.assert_allclose(read.numpy(), box.numpy(), atol=0.51)
+    assert (read - box).abs().max() < (_read_colours([noise], centre)[0].float() - box).abs().max()
+    # near the border the box holds only the pixels inside the image
+    corner = torch.tensor([[(0.5 / 64) * 2 - 1, (0.5 / 32) * 2 - 1]])
+    inside = noise[:, :5, :5].float().mean((1, 2))
+    np.testing.assert_allclose(
+        _read_colours([noise], corner, blur=9)[0].float().numpy(), inside.numpy(), atol=0.51
     )
     # batches pad seats to the largest count in both dimensions, masked
     table = PartTable(cat, 8)

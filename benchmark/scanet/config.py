@@ -44,6 +44,7 @@ class ScanetConfig:
     resnet_widths: tuple[int, ...] = (16, 32, 64)
     resnet_blocks: tuple[int, ...] = (1, 1, 1)
     max_seats: int = 512  # seats scored per part (the most-voted; docs/SCANET.md)
+    colour_blur: int = 9  # box filter (full-size pixels, odd) before seat colours are read
     # training
     lr: float = 1e-3
     weight_decay: float = 1e-4
@@ -72,6 +73,8 @@ class ScanetConfig:
             problems.append(f"d_model {self.d_model} must be a multiple of 4 and of heads")
         if len(self.resnet_widths) != len(self.resnet_blocks):
             problems.append("resnet_widths and resnet_blocks differ in length")
+        if self.colour_blur < 1 or self.colour_blur % 2 == 0:
+            problems.append(f"colour_blur {self.colour_blur} must be an odd number >= 1")
         if self.max_seats < 1:
             problems.append(f"max_seats {self.max_seats} must be >= 1")
         if len(self.hourglass) < 2 or self.stacks < 1 or self.decoder_layers < 1:

@@ -206,7 +206,9 @@ def prepare(
         with_current(part_seats(shape, p, config.max_seats), p, q)
         for p, q in zip(parts, predicted, strict=True)
     ]
-    item.update(seat_tensors(camera, parts, predicted, seats, (manual_image, render)))
+    item.update(
+        seat_tensors(camera, parts, predicted, seats, (manual_image, render), config.colour_blur)
+    )
     if correct is not None and statuses is not None:
         item["correct"] = _rows(correct)
         item["status"] = torch.tensor(list(statuses), dtype=torch.int64)
@@ -231,12 +233,13 @@ def seat_tensors(
     predicted: Sequence[Pose],
     seats: Sequence[np.ndarray],
     images: Sequence[torch.Tensor],
+    blur: int = 1,
 ) -> dict:
     """Each part's seats padded to the example's largest count C (at least 1): `seats`
     (P, C, 4) int64, `seat_mask` (P, C) bool, `seat_uv` (P, C, 2) (the seated part's centre in
-    the image), `seat_colours` (P, C, K, 3 * len(images)) uint8 (each full-size image (3, H, W)
-    read bilinearly at the seat's `TOP_POINTS`) and `seat_same` (P, C) int64 (1 where the seat
-    is the assembler's position)."""
+    the image), `seat_colours` (P, C, K, 3 * len(images)) uint8 (each full-size image (3, H, W),
+    box-filtered over `blur` pixels, read bilinearly at the seat's `TOP_POINTS`) and
+    `seat_same` (P, C) int64 (1 where the seat is the assembler's position)."""
     n = max([len(t) for t in seats] + [1])
     k = len(TOP_POINTS)
     rows = np.zeros((len(parts), n, 4), np.int64)
@@ -255,7 +258,7 @@ def seat_tensors(
         "seats": torch.from_numpy(rows),
         "seat_mask": torch.from_numpy(mask),
         "seat_uv": torch.from_numpy(uv),
-        "seat_colours": _read_colours(images, torch.from_numpy(top)),
+        "seat_colours": _read_colours(images, torch.from_numpy(top), blur),
         "seat_same": torch.from_numpy(same),
     }
 
@@ -268,13 +271,18 @@ def _rows(poses: Sequence[Pose]) -> torch.Tensor:
     return torch.tensor([p.to_list() for p in poses], dtype=torch.float32).reshape(-1, 4)
 
 
-def _read_colours(images: Sequence[torch.Tensor], uv: torch.Tensor) -> torch.Tensor:
-    """Images (3, H, W) uint8 read bilinearly at points uv (..., 2) in [-1, 1], side by side:
+def _read_colours(
+    images: Sequence[torch.Tensor], uv: torch.Tensor, blur: int = 1
+) -> torch.Tensor:
+    """Images (3, H, W) uint8, each averaged over a `blur` x `blur` box (so pixel noise
+    averages out), read bilinearly at points uv (..., 2) in [-1, 1], side by side:
     (..., 3 * len(images)) uint8 (white outside the image, like the background)."""
     grid = uv.reshape(1, 1, -1, 2)
     out = []
     for image in images:
         x = image[None].float()
+        if blur > 1:
+            x = F.avg_pool2d(x, blur, 1, blur // 2, count_include_pad=False)
         read = F.grid_sample(x - 255.0, grid, mode="bilinear", align_corners=False) + 255.0
         out.append(read[0, :, 0].T)
     rgb = torch.cat(out, -1).round().clamp(0, 255).to(torch.uint8)

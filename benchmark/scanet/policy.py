@@ -12,7 +12,8 @@ symmetry keeps the assembler's, any other folds to its class representative. Wit
 Two other policies read the seat head (docs/SCANET.md): `seat-check` moves a position only
 when the seat head gives the new seat more probability than keeping the assembler's
 position; `seats` lets the seat head alone decide (its most likely seat: row 0 keeps the
-position). The default is the paper's.
+position), and with `threshold` set moves a part only when the seat head gives keeping its
+pose less than 1 - threshold. The default is the paper's.
 """
 
 from __future__ import annotations
@@ -112,12 +113,21 @@ def keeps_position(heads: PartHeads, current: Pose, move: Pose) -> bool:
     return bool(here.any()) and p[here].max() >= (p[there].max() if there.any() else 0.0)
 
 
-def seat_decision(part: Part, current: Pose, heads: PartHeads) -> tuple[str, Pose] | None:
+def seat_decision(
+    part: Part, current: Pose, heads: PartHeads, threshold: float | None = None
+) -> tuple[str, Pose] | None:
     """The `seats` policy: the seat head's most likely seat, with the status it implies
-    (None without seats)."""
+    (None without seats); with a threshold, the part keeps its pose unless the seat head's
+    P(not the assembler's pose) >= threshold."""
     if not heads.has_seats:
         return None
-    row = np.asarray(heads.seats)[int(np.argmax(heads.seat))]
+    rows, p = np.asarray(heads.seats), np.asarray(heads.seat, float)
+    if threshold is not None:
+        here = (rows[:, :3] == np.array(current.half)).all(1)
+        same = np.array([part.yaws_equivalent(int(y), current.yaw) for y in rows[:, 3]])
+        if 1.0 - float(p[here & same].sum()) < threshold:
+            return "correct", current
+    row = rows[int(np.argmax(p))]
     moved = tuple(int(v) for v in row[:3]) != current.half
     turned = not part.yaws_equivalent(int(row[3]), current.yaw)
     yaw = int(row[3]) if turned else current.yaw
@@ -136,7 +146,7 @@ def correct_part(
     if policy not in POLICIES:
         raise ValueError(f"unknown SCANet policy {policy!r} (not one of {', '.join(POLICIES)})")
     if policy == "seats":
-        decided = seat_decision(part, current, heads)
+        decided = seat_decision(part, current, heads, threshold)
         if decided is not None:
             return decided
     status = decide_status(heads.status, threshold)

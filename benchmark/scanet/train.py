@@ -35,7 +35,7 @@ from .model import Scanet
 from .policy import POLICIES, best_position, best_seat, correct_part, part_heads
 
 CHECKPOINT_FORMAT = "legoeca-scanet"
-CHECKPOINT_VERSION = 3  # 2: reference points and the relative position head; 3: the seat head
+CHECKPOINT_VERSION = 4  # 2: reference points, relative position head; 3: seat head; 4: colour blur
 LOG_COLUMNS = (
     "epoch",
     "train_loss",

@@ -271,9 +271,7 @@ def _rows(poses: Sequence[Pose]) -> torch.Tensor:
     return torch.tensor([p.to_list() for p in poses], dtype=torch.float32).reshape(-1, 4)
 
 
-def _read_colours(
-    images: Sequence[torch.Tensor], uv: torch.Tensor, blur: int = 1
-) -> torch.Tensor:
+def _read_colours(images: Sequence[torch.Tensor], uv: torch.Tensor, blur: int = 1) -> torch.Tensor:
     """Images (3, H, W) uint8, each averaged over a `blur` x `blur` box (so pixel noise
     averages out), read bilinearly at points uv (..., 2) in [-1, 1], side by side:
     (..., 3 * len(images)) uint8 (white outside the image, like the background)."""

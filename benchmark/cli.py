@@ -13,6 +13,7 @@ import click
 
 from benchmark.config import DEFAULT_NOISE
 from benchmark.errors import BenchError
+from benchmark.scanet.policy import POLICIES
 from legoeca.clitools import (
     MANUALS,
     SEED,
@@ -158,7 +159,7 @@ def list_cmd() -> None:
 )
 @click.option(
     "--policy",
-    type=click.Choice(["paper", "seat-check", "seats"]),
+    type=click.Choice(POLICIES),
     default=None,
     help="scanet: the correction policy (docs/SCANET.md; default: paper).",
 )

@@ -80,6 +80,16 @@ def best_position(heads: PartHeads) -> tuple[int, int, int]:
     return int(np.argmax(heads.x)), int(np.argmax(y)), int(np.argmax(heads.z))
 
 
+def _at(rows: np.ndarray, pose: Pose) -> np.ndarray:
+    """Which seat rows (C, 4) lie at `pose`'s position, whatever their yaw, (C,) bool."""
+    return (rows[:, :3] == np.array(pose.half)).all(1)
+
+
+def _same_yaw(part: Part, rows: np.ndarray, yaw: int) -> np.ndarray:
+    """Which seat rows (C, 4) have a yaw equivalent to `yaw` under the part's symmetry."""
+    return np.array([part.yaws_equivalent(int(y), yaw) for y in rows[:, 3]], bool)
+
+
 def best_seat(part: Part, current: Pose, heads: PartHeads, status: str) -> Pose | None:
     """The most likely seat for a part whose position is wrong: at the assembler's yaw class
     for `position`, at another one for `both` (seat and yaw probabilities multiplied); never
@@ -87,9 +97,8 @@ def best_seat(part: Part, current: Pose, heads: PartHeads, status: str) -> Pose 
     if not heads.has_seats:
         return None
     rows = np.asarray(heads.seats)
-    same_yaw = np.array([part.yaws_equivalent(int(y), current.yaw) for y in rows[:, 3]])
-    moved = (rows[:, :3] != np.array(current.half)).any(1)
-    fits = moved & (same_yaw if status == "position" else ~same_yaw)
+    same_yaw = _same_yaw(part, rows, current.yaw)
+    fits = ~_at(rows, current) & (same_yaw if status == "position" else ~same_yaw)
     if not fits.any():
         return None
     with np.errstate(divide="ignore"):
@@ -108,8 +117,7 @@ def keeps_position(heads: PartHeads, current: Pose, move: Pose) -> bool:
     if not heads.has_seats:
         return False
     rows, p = np.asarray(heads.seats), np.asarray(heads.seat, float)
-    here = (rows[:, :3] == np.array(current.half)).all(1)
-    there = (rows[:, :3] == np.array(move.half)).all(1)
+    here, there = _at(rows, current), _at(rows, move)
     return bool(here.any()) and p[here].max() >= (p[there].max() if there.any() else 0.0)
 
 
@@ -123,9 +131,8 @@ def seat_decision(
         return None
     rows, p = np.asarray(heads.seats), np.asarray(heads.seat, float)
     if threshold is not None:
-        here = (rows[:, :3] == np.array(current.half)).all(1)
-        same = np.array([part.yaws_equivalent(int(y), current.yaw) for y in rows[:, 3]])
-        if 1.0 - float(p[here & same].sum()) < threshold:
+        keep = _at(rows, current) & _same_yaw(part, rows, current.yaw)
+        if 1.0 - float(p[keep].sum()) < threshold:
             return "correct", current
     row = rows[int(np.argmax(p))]
     moved = tuple(int(v) for v in row[:3]) != current.half

@@ -164,6 +164,18 @@ def list_cmd() -> None:
     help="scanet: the correction policy (docs/SCANET.md; default: paper).",
 )
 @click.option(
+    "--device",
+    type=click.Choice(["auto", "cpu", "cuda"]),
+    default=None,
+    help="Learned correctors: where the network runs (default: auto, CUDA when present).",
+)
+@click.option(
+    "--precision",
+    type=click.Choice(["fp32", "bf16"]),
+    default=None,
+    help="Learned correctors: fp32, or bf16 autocast (default: fp32).",
+)
+@click.option(
     "--progress/--no-progress", default=True, show_default=True, help="Show a progress bar."
 )
 @user_errors
@@ -190,24 +202,33 @@ def run(
     checkpoint: Path | None,
     threshold: float | None,
     policy: str | None,
+    device: str | None,
+    precision: str | None,
     progress: bool,
 ) -> None:
     """Run corrector MODEL (a name from `list`, or module:attr) on the test manuals."""
     from benchmark.config import BenchConfig
-    from benchmark.registry import ASSEMBLERS, CORRECTORS
+    from benchmark.registry import ASSEMBLERS, CORRECTORS, resolve_options
     from benchmark.runner import run_benchmark
     from benchmark.sources import dataset_manuals, generated_manuals
     from legoeca.executors import ExecutorConfig, TaskFailed
     from legoeca.manual import ManualConfig
     from legoeca.plugins import find
 
-    find(CORRECTORS, model)  # an unknown name fails here, before any work
+    factory = find(CORRECTORS, model)  # an unknown name fails here, before any work
     find(ASSEMBLERS, assembler)
     pool = ExecutorConfig(executor, workers, scheduler)
     if data is not None and n_manuals is not None:
         raise BenchError("give either --data DIR or --manuals N, not both")
     checkpoint_path = None if checkpoint is None else str(checkpoint)
-    options = {"checkpoint": checkpoint_path, "threshold": threshold, "policy": policy}
+    options = {
+        "checkpoint": checkpoint_path,
+        "threshold": threshold,
+        "policy": policy,
+        "device": device,
+        "precision": precision,
+    }
+    options = resolve_options(factory, {k: v for k, v in options.items() if v is not None})
     config = BenchConfig(
         corrector=model,
         assembler=assembler,
@@ -218,7 +239,7 @@ def run(
         seed=seed,
         workers=workers,
         isolation=isolation,
-        corrector_options={k: v for k, v in options.items() if v is not None},
+        corrector_options=options,
     )
     if data is not None:
         if min_steps is not None or max_steps is not None:
@@ -255,21 +276,85 @@ def run(
     click.echo(write_run_outputs(out, results, manuals, config, source, pictures))
 
 
-@main.command()
-@click.argument("model", type=click.Choice(["scanet"]))
-@click.option(
+def _cache_options(fn):
+    """The options of the prepared-example cache, shared by `prepare` and `train`."""
+    fn = executor_options("cache shards")(fn)
+    fn = click.option(
+        "--workers",
+        type=WORKERS,
+        default=1,
+        show_default=True,
+        help="Processes that prepare the cache (the cache does not depend on it).",
+    )(fn)
+    return click.option(
+        "--cache",
+        type=click.Path(file_okay=False, path_type=Path),
+        default=None,
+        help="Prepared-example cache folder [default: DATA/scanet-cache/TAG].",
+    )(fn)
+
+
+_DATA = click.option(
     "--data",
     type=click.Path(file_okay=False, path_type=Path),
     required=True,
     help="Dataset folder written by `legoeca generate` (needs train and val splits).",
 )
-@click.option(
+_CONFIG = click.option(
     "--config",
     "config_name",
     default="small",
     show_default=True,
-    help="small, paper, tiny (a smoke test) or a JSON config file.",
+    help="small, paper, tiny (a smoke test), an ablation (docs/SCANET.md) or a JSON file.",
 )
+
+
+@main.command()
+@click.argument("model", type=click.Choice(["scanet"]))
+@_DATA
+@_CONFIG
+@_cache_options
+@click.option(
+    "--progress/--no-progress", default=True, show_default=True, help="Show a progress bar."
+)
+@user_errors
+def prepare(
+    model: str,
+    data: Path,
+    config_name: str,
+    cache: Path | None,
+    workers: int,
+    executor: str,
+    scheduler: str | None,
+    progress: bool,
+) -> None:
+    """Prepare MODEL's (scanet) inputs of a dataset once, into a cache that training reads."""
+    import time
+
+    from benchmark.scanet.cache import prepare_cache
+    from benchmark.scanet.config import load_config
+    from legoeca.executors import ExecutorConfig
+
+    t0 = time.perf_counter()
+    pool = ExecutorConfig(executor, workers, scheduler)
+    summary = prepare_cache(data, load_config(config_name), cache, pool, progress, _say)
+    seconds = time.perf_counter() - t0
+    n = sum(summary.examples.values())
+    click.echo(
+        f"{summary.folder}: {n} examples ({summary.examples['train']} train, "
+        f"{summary.examples['val']} val); made {summary.made} cache files, kept "
+        f"{summary.kept}, in {seconds:.1f} s"
+    )
+
+
+def _say(msg: str) -> None:
+    click.echo(msg, err=True)
+
+
+@main.command()
+@click.argument("model", type=click.Choice(["scanet"]))
+@_DATA
+@_CONFIG
 @click.option(
     "--out", type=click.Path(file_okay=False, path_type=Path), required=True, help="Run folder."
 )
@@ -282,6 +367,28 @@ def run(
 @click.option("--seed", type=SEED, default=0, show_default=True, help="Seed.")
 @click.option("--resume", is_flag=True, help="Continue from OUT/last.pt.")
 @click.option(
+    "--device",
+    type=click.Choice(["auto", "cpu", "cuda"]),
+    default="auto",
+    show_default=True,
+    help="Where to train: CUDA when present (auto), or as named.",
+)
+@click.option(
+    "--precision",
+    type=click.Choice(["fp32", "bf16"]),
+    default="fp32",
+    show_default=True,
+    help="fp32, or bf16 autocast (on a GPU with bf16 support).",
+)
+@click.option(
+    "--loader-workers",
+    type=click.IntRange(0, 64),
+    default=0,
+    show_default=True,
+    help="DataLoader worker processes (the run does not depend on it).",
+)
+@_cache_options
+@click.option(
     "--progress/--no-progress", default=True, show_default=True, help="Show a progress bar."
 )
 @user_errors
@@ -293,25 +400,99 @@ def train(
     epochs: int | None,
     seed: int,
     resume: bool,
+    device: str,
+    precision: str,
+    loader_workers: int,
+    cache: Path | None,
+    workers: int,
+    executor: str,
+    scheduler: str | None,
     progress: bool,
 ) -> None:
     """Train learned corrector MODEL (scanet) on a generated dataset; checkpoints in OUT."""
     from benchmark.scanet.config import load_config
     from benchmark.scanet.train import TrainOptions
     from benchmark.scanet.train import train as run_training
+    from legoeca.executors import ExecutorConfig
 
-    config = load_config(config_name)
-    history = run_training(
-        TrainOptions(data, config, out, epochs=epochs, seed=seed, resume=resume, progress=progress)
+    opts = TrainOptions(
+        data,
+        load_config(config_name),
+        out,
+        epochs=epochs,
+        seed=seed,
+        resume=resume,
+        progress=progress,
+        device=device,
+        precision=precision,
+        loader_workers=loader_workers,
+        cache=cache,
+        prepare=ExecutorConfig(executor, workers, scheduler),
     )
+    history = run_training(opts)
     if history:
         last = history[-1]
         click.echo(
             f"epoch {last['epoch']}: val loss {last['val_loss']:.4f}, status acc "
             f"{last['val_status_acc']:.3f} (majority {last['val_majority_acc']:.3f}), "
-            f"policy acc {last['val_policy_acc']:.3f} (assembler {last['val_assembler_acc']:.3f})"
+            f"paper policy acc {last['val_paper_acc']:.3f} (assembler "
+            f"{last['val_assembler_acc']:.3f})"
         )
     click.echo(f"wrote {out}/last.pt, best.pt, log.csv, curves.png")
+
+
+@main.command()
+@click.argument("model", type=click.Choice(["scanet"]))
+@click.option(
+    "--checkpoint",
+    type=click.Path(dir_okay=False, path_type=Path),
+    required=True,
+    help="Trained model (RUN/best.pt).",
+)
+@_DATA
+@click.option(
+    "--cache",
+    type=click.Path(file_okay=False, path_type=Path),
+    default=None,
+    help="Prepared-example cache folder [default: DATA/scanet-cache/TAG].",
+)
+@click.option(
+    "--device",
+    type=click.Choice(["auto", "cpu", "cuda"]),
+    default="auto",
+    show_default=True,
+    help="Where the network runs.",
+)
+@click.option(
+    "--out",
+    type=click.Path(dir_okay=False, path_type=Path),
+    default=None,
+    help="Write the sweep as JSON here [default: tune.json beside the checkpoint].",
+)
+@click.option(
+    "--progress/--no-progress", default=True, show_default=True, help="Show a progress bar."
+)
+@user_errors
+def tune(
+    model: str,
+    checkpoint: Path,
+    data: Path,
+    cache: Path | None,
+    device: str,
+    out: Path | None,
+    progress: bool,
+) -> None:
+    """Choose MODEL's (scanet) policy and threshold on the val split of DATA."""
+    from benchmark.scanet.checkpoint import pick_device
+    from benchmark.scanet.engine import Loop
+    from benchmark.scanet.tune import format_tune, write_tune
+    from benchmark.scanet.tune import tune as run_tune
+
+    result = run_tune(checkpoint, data, cache, Loop(pick_device(device)), progress=progress)
+    out = out if out is not None else checkpoint.with_name("tune.json")
+    write_tune(result, out)
+    click.echo(format_tune(result))
+    click.echo(f"wrote {out}")
 
 
 @main.command()

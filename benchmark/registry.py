@@ -53,6 +53,13 @@ def describe() -> list[tuple[str, str]]:
     return plugins.describe(CORRECTORS)
 
 
+def resolve_options(factory: Any, options: dict) -> dict:
+    """A corrector's options with its own defaults filled in, in the harness, before the run
+    (so results.json records them): the factory's ``resolve_options(options)`` if it has one."""
+    hook = getattr(factory, "resolve_options", None)
+    return dict(hook(options)) if callable(hook) else dict(options)
+
+
 def build_corrector(spec: Any, env: CorrectorEnv) -> Corrector:
     """Resolve a corrector spec (or take a factory or instance), build it with ``factory(env)``
     and check it has what the protocol needs: a ``name`` and known ``needs``."""

@@ -14,16 +14,25 @@ from click.testing import CliRunner
 
 from benchmark.cli import main as bench
 from benchmark.errors import BenchError
+from benchmark.scanet.cache import CachedExamples, prepare_cache
+from benchmark.scanet.checkpoint import (
+    CHECKPOINT_FORMAT,
+    CHECKPOINT_VERSION,
+    load_checkpoint,
+    load_model,
+    make_checkpoint,
+    save_checkpoint,
+)
 from benchmark.scanet.config import GRID, ScanetConfig, load_config
 from benchmark.scanet.data import (
     TOP_POINTS,
     PartTable,
-    ScanetDataset,
     _read_colours,
     check_split,
     collate,
     part_centre_ldu,
     part_uv,
+    pool_grid,
     prepare,
     seat_tensors,
     top_points_ldu,
@@ -40,16 +49,7 @@ from benchmark.scanet.model import (
 )
 from benchmark.scanet.policy import PartHeads, correct_part
 from benchmark.scanet.seats import part_seats, seat_index, with_current
-from benchmark.scanet.train import (
-    CHECKPOINT_FORMAT,
-    CHECKPOINT_VERSION,
-    TrainOptions,
-    load_checkpoint,
-    load_model,
-    make_checkpoint,
-    save_checkpoint,
-    train,
-)
+from benchmark.scanet.train import TrainOptions, train
 from legoeca.assemblers.lifting import connection_candidates
 from legoeca.assembly import VOXEL_LDU, Assembly, Placement, Pose
 from legoeca.camera import Camera
@@ -202,10 +202,15 @@ def test_shapes_through_the_whole_model(name):
         assert len(model.encoder) == 6 and len(model.decoder) == 6
 
 
+def cached(data, config: ScanetConfig, split: str = "train") -> CachedExamples:
+    """The prepared examples of a split (the cache is made beside the data on first use)."""
+    return CachedExamples(prepare_cache(data, config, progress=False).folder, split)
+
+
 def test_one_batch_overfits(tiny_data, table):
     torch.manual_seed(0)
     config = ScanetConfig.from_dict(TINY)
-    ds = ScanetDataset(tiny_data, "train", config, table)
+    ds = cached(tiny_data, config)
     batch = collate([ds[i] for i in range(min(4, len(ds)))])
     uv = batch["part_uv"][batch["part_mask"]]  # the manual's camera frames the model
     assert uv.dtype == torch.float32 and len(uv) > 0 and bool((uv.abs() < 1).all())
@@ -222,14 +227,19 @@ def test_one_batch_overfits(tiny_data, table):
 
 
 def test_dataset_seats_come_from_the_true_shape_before(tiny_data, table):
+    from legoeca.shards import open_dataset
+
     config = ScanetConfig.from_dict(TINY)
-    ds = ScanetDataset(tiny_data, "train", config, table)
+    ds = cached(tiny_data, config)
+    manuals = {e.index: e.manual for e in open_dataset(tiny_data).manual_entries()}
     hits = 0
     for k in range(min(6, len(ds))):
-        raw = ds.examples[k]
-        shape = ds.shape_before(raw["manual_index"], raw["step"])
-        assert np.array_equal(shape.occupancy(), raw["occupancy_before"].numpy())
+        m, step, _ = ds.source(k)
         item = ds[k]
+        shape = manuals[m].shape_before(step, table.catalog)
+        pooled = pool_grid(shape.occupancy(), config.voxel_pool)
+        assert np.array_equal(pooled, item["shape_before"].numpy())
+        ids = table.ids
         for j, target in enumerate(item["seat_target"].tolist()):
             if target < 0:
                 continue
@@ -237,7 +247,8 @@ def test_dataset_seats_come_from_the_true_shape_before(tiny_data, table):
             row = item["seats"][j, target].tolist()
             truth = Pose.from_list(item["correct"][j].tolist())
             assert row[:3] == list(truth.half)
-            assert table.catalog[raw["part_ids"][j]].yaws_equivalent(row[3], truth.yaw)
+            part = table.catalog[ids[int(item["part_type"][j])]]
+            assert part.yaws_equivalent(row[3], truth.yaw)
     assert hits > 0
 
 

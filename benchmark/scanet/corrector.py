@@ -17,24 +17,25 @@ from benchmark.correctors.base import CorrectorEnv, Decision, StepView
 from benchmark.errors import BenchError
 from legoeca.assembly import Placement
 
+from . import shipped
+from .checkpoint import autocast, load_model, pick_device
 from .data import PartTable, _chw, collate, pixel_index, prepare
 from .policy import POLICIES, correct_parts, part_heads
-from .train import load_model, pick_device
 
 
 class ScanetCorrector:
-    """The trained SCANet of `env.options["checkpoint"]`, with the paper's policy (optional
-    `env.options["threshold"]` on P(not correct), or `env.options["policy"]`, one of
-    `POLICIES`)."""
+    """The trained SCANet of `env.options["checkpoint"]` (the shipped weights when none is
+    given, `resolve_options`), with the paper's policy (optional `env.options["threshold"]`
+    on P(not correct), or `env.options["policy"]`, one of `POLICIES`), on
+    `env.options["device"]` (auto, cpu, cuda) at `env.options["precision"]` (fp32, bf16)."""
 
     name = "scanet"
     needs: frozenset[str] = frozenset({"assembly_image", "voxels"})
+    resolve_options = staticmethod(shipped.resolve_options)
 
     def __init__(self, env: CorrectorEnv) -> None:
-        options = dict(getattr(env, "options", None) or {})
-        path = options.get("checkpoint")
-        if not path:
-            raise BenchError("scanet needs a trained model: --checkpoint RUN/best.pt")
+        options = shipped.resolve_options(dict(getattr(env, "options", None) or {}))
+        path = options["checkpoint"]
         if env.renderer is None:
             raise BenchError("scanet needs a renderer (it renders each part's image)")
         threshold = options.get("threshold")
@@ -43,7 +44,9 @@ class ScanetCorrector:
         if self.policy not in POLICIES:
             raise BenchError(f"scanet policy {self.policy!r}: not one of {', '.join(POLICIES)}")
         self.env = env
-        self.device = pick_device()
+        self.device = pick_device(options.get("device") or "auto")
+        self.precision = str(options.get("precision") or "fp32")
+        autocast(self.device, self.precision)  # a bad name fails here, in one line
         self.model, state = load_model(path, self.device)
         self.config = self.model.config
         self.crop = int(state["dataset"]["part_crop"])
@@ -86,7 +89,11 @@ class ScanetCorrector:
         batch = {k: v.to(self.device) for k, v in collate([item]).items()}
         # NNPACK cannot start inside the sandbox (it reads the CPU topology the seal hides) and
         # would warn on every convolution; torch falls back to its other CPU convolution kernels
-        with torch.no_grad(), torch.backends.nnpack.flags(enabled=False):
+        with (
+            torch.no_grad(),
+            torch.backends.nnpack.flags(enabled=False),
+            autocast(self.device, self.precision),
+        ):
             last = self.model(batch)[-1]
         probs = {k: v.float().softmax(-1).cpu().numpy() for k, v in last.items()}
         seats, seat_mask = item["seats"][None].numpy(), item["seat_mask"][None].numpy()

@@ -18,7 +18,6 @@ from collections.abc import Sequence
 import numpy as np
 import torch
 import torch.nn.functional as F
-from torch.utils.data import Dataset
 
 from benchmark.errors import BenchError
 from legoeca.assembly import GRID_ORIGIN, STATUSES, VOXEL_LDU, Assembly, Pose, part_grid
@@ -238,7 +237,8 @@ def seat_tensors(
     """Each part's seats padded to the example's largest count C (at least 1): `seats`
     (P, C, 4) int64, `seat_mask` (P, C) bool, `seat_uv` (P, C, 2) (the seated part's centre in
     the image), `seat_colours` (P, C, K, 3 * len(images)) uint8 (each full-size image (3, H, W),
-    box-filtered over `blur` pixels, read bilinearly at the seat's `TOP_POINTS`) and
+    box-filtered over `blur` pixels, read bilinearly at the seat's `TOP_POINTS`; zero on
+    padding) and
     `seat_same` (P, C) int64 (1 where the seat is the assembler's position)."""
     n = max([len(t) for t in seats] + [1])
     k = len(TOP_POINTS)
@@ -254,11 +254,13 @@ def seat_tensors(
             -1, k, 2
         )
         same[i, : len(t)] = (t[:, :3] == np.array(pose.half)).all(1)
+    colours = _read_colours(images, torch.from_numpy(top), blur)
+    colours[~torch.from_numpy(mask)] = 0  # padding reads nothing (its scores are masked anyway)
     return {
         "seats": torch.from_numpy(rows),
         "seat_mask": torch.from_numpy(mask),
         "seat_uv": torch.from_numpy(uv),
-        "seat_colours": _read_colours(images, torch.from_numpy(top), blur),
+        "seat_colours": colours,
         "seat_same": torch.from_numpy(same),
     }
 
@@ -313,75 +315,6 @@ def collate(items: list[dict]) -> dict:
             rows.append(F.pad(t, pad))
         out[key] = torch.stack(rows)
     out["part_mask"] = torch.stack([torch.arange(n) < len(it["part_type"]) for it in items])
-    return out
-
-
-class ScanetDataset(Dataset):
-    """One split of a generated dataset as prepared SCANet examples (optionally kept in memory
-    after the first read: an epoch then costs no HDF5 decoding)."""
-
-    def __init__(
-        self, folder, split: str, config: ScanetConfig, table: PartTable, cache: bool = True
-    ) -> None:
-        from legoeca.shards import open_dataset
-        from legoeca.shards.torch_dataset import LegoEcaDataset
-
-        self.config, self.table = config, table
-        self.examples = LegoEcaDataset(folder, split=split)
-        self.manuals = {e.index: e.manual for e in open_dataset(folder).manual_entries(split)}
-        self._pixels: dict[int, torch.Tensor] = {}
-        self._shape: tuple[tuple[int, int], Assembly] | None = None
-        self._cache: dict[int, dict] | None = {} if cache else None
-
-    def __len__(self) -> int:
-        return len(self.examples)
-
-    def pixels(self, manual_index: int) -> torch.Tensor:
-        if manual_index not in self._pixels:
-            cam = self.manuals[manual_index].camera
-            self._pixels[manual_index] = torch.from_numpy(pixel_index(cam, self.config))
-        return self._pixels[manual_index]
-
-    def shape_before(self, manual_index: int, step: int) -> Assembly:
-        """The true shape before a step: where the dataset's assembler started from (the last
-        one is kept: a step's examples are read one after another, and a 130³ grid is large)."""
-        key = (manual_index, step)
-        if self._shape is None or self._shape[0] != key:
-            self._shape = (key, self.manuals[manual_index].shape_before(step, self.table.catalog))
-        return self._shape[1]
-
-    def __getitem__(self, k: int) -> dict:
-        if self._cache is not None and k in self._cache:
-            return self._cache[k]
-        raw = self.examples[k]
-        pred = [Pose.from_list(r) for r in _snap(raw["predicted"])]
-        corr = [Pose.from_list(r) for r in _snap(raw["correct"])]
-        item = prepare(
-            self.config,
-            self.table,
-            manual_image=raw["manual_image"],
-            render=raw["render"],
-            crops=raw["part_images"],
-            occupancy_before=raw["occupancy_before"].numpy(),
-            occupancy_after=raw["occupancy_after"].numpy(),
-            pixels=self.pixels(raw["manual_index"]),
-            camera=self.manuals[raw["manual_index"]].camera,
-            shape=self.shape_before(raw["manual_index"], raw["step"]),
-            part_ids=raw["part_ids"],
-            predicted=pred,
-            correct=corr,
-            statuses=raw["status"].tolist(),
-        )
-        if self._cache is not None:
-            self._cache[k] = item
-        return item
-
-
-def _snap(rows: torch.Tensor) -> list[list]:
-    """Stored (x, y, z, yaw) float rows as lattice values (x/z half studs, y/yaw ints)."""
-    out = []
-    for x, y, z, yaw in rows.tolist():
-        out.append([round(2 * x) / 2, int(round(y)), round(2 * z) / 2, int(round(yaw))])
     return out
 
 

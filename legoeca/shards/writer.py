@@ -111,6 +111,38 @@ def sha256_file(path: Path) -> str:
     return h.hexdigest()
 
 
+def append_rows(
+    group: h5py.Group, name: str, data: np.ndarray, start: int, compressed: bool, chunk_rows: int
+) -> None:
+    """Write `data` as rows `start`.. of column `name` of `group`, made on first use with the
+    row shape of `data`: resizable, one row per gzip chunk when `compressed` (an image read
+    alone decodes alone), else `chunk_rows` rows per chunk; no timestamps, flushed at once."""
+    if name not in group:
+        row_shape = data.shape[1:]
+        group.create_dataset(
+            name,
+            shape=(0, *row_shape),
+            maxshape=(None, *row_shape),
+            dtype=data.dtype if data.dtype != object else STR,
+            chunks=(1, *row_shape) if compressed else (chunk_rows, *row_shape),
+            compression="gzip" if compressed else None,
+            compression_opts=GZIP_LEVEL if compressed else None,
+            track_times=False,
+        )
+    ds = group[name]
+    if ds.shape[1:] != data.shape[1:]:
+        raise ValueError(
+            f"{group.name}/{name}: row shape {data.shape[1:]} differs from {ds.shape[1:]}"
+        )
+    n = len(data)
+    ds.resize(start + n, axis=0)
+    ds[start : start + n] = data
+    # write the chunks now: if they waited for the handle's close, whatever keeps a handle
+    # alive a little longer (a profiler sampling frames, as Dask workers do) would move them
+    # in the file and change the bytes
+    ds.flush()
+
+
 class ShardWriter:
     """Appends manuals to a new shard; `close()` finishes it atomically and returns its info.
 
@@ -141,30 +173,7 @@ class ShardWriter:
             if len(values) != n:
                 raise ValueError(f"{table}.{name}: {len(values)} rows, expected {n}")
             data = np.array(values, dtype=object) if dtype is STR else np.asarray(values, dtype)
-            if name not in group:
-                row_shape = data.shape[1:]
-                chunks = (1, *row_shape) if compressed else (ROWS_PER_CHUNK[table], *row_shape)
-                group.create_dataset(
-                    name,
-                    shape=(0, *row_shape),
-                    maxshape=(None, *row_shape),
-                    dtype=dtype,
-                    chunks=chunks,
-                    compression="gzip" if compressed else None,
-                    compression_opts=GZIP_LEVEL if compressed else None,
-                    track_times=False,
-                )
-            ds = group[name]
-            if ds.shape[1:] != data.shape[1:]:
-                raise ValueError(
-                    f"{table}.{name}: row shape {data.shape[1:]} differs from {ds.shape[1:]}"
-                )
-            ds.resize(start + n, axis=0)
-            ds[start : start + n] = data
-            # write the chunks now: if they waited for the handle's close, whatever keeps a
-            # handle alive a little longer (a profiler sampling frames, as Dask workers do)
-            # would move them in the file and change the bytes
-            ds.flush()
+            append_rows(group, name, data, start, compressed, ROWS_PER_CHUNK[table])
         self.rows[table] = start + n
 
     def add_manual(self, rec: ManualRecord) -> None:

@@ -1,0 +1,47 @@
+"""The SCANet weights that ship with the package, and their model card (docs/SCANET.md,
+"Shipped weights"): `legoeca-bench run scanet` without `--checkpoint` uses them, with the
+policy and threshold the card says were chosen on the val split."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from pathlib import Path
+
+from benchmark.errors import BenchError
+
+WEIGHTS_DIR = Path(__file__).parent / "weights"
+DEFAULT = "small-eca40"
+
+
+def card(name: str = DEFAULT) -> dict:
+    """The model card (JSON) of shipped weights `name`."""
+    path = WEIGHTS_DIR / f"{name}.json"
+    if not path.is_file():
+        raise BenchError(f"no shipped SCANet weights named {name!r} (in {WEIGHTS_DIR})")
+    return json.loads(path.read_text())
+
+
+def weights_path(name: str = DEFAULT) -> Path:
+    """The checkpoint file of shipped weights `name`."""
+    path = WEIGHTS_DIR / f"{name}.pt"
+    if not path.is_file():
+        raise BenchError(f"shipped SCANet weights {path} are missing from this install")
+    return path
+
+
+def resolve_options(options: dict) -> dict:
+    """SCANet's options with the shipped weights filled in where no checkpoint is given: the
+    checkpoint path and its sha256, and the card's policy and threshold unless given."""
+    options = dict(options)
+    if options.get("checkpoint"):
+        return options
+    info = card()
+    path = weights_path()
+    options["checkpoint"] = str(path)
+    options["weights"] = f"shipped:{DEFAULT}"
+    options["weights_sha256"] = hashlib.sha256(path.read_bytes()).hexdigest()
+    options.setdefault("policy", info["policy"])
+    if info.get("threshold") is not None:
+        options.setdefault("threshold", info["threshold"])
+    return options

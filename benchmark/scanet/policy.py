@@ -1,24 +1,26 @@
-"""The correction policy (the paper's; docs/SCANET.md): from head outputs to (status, pose).
+"""The correction policies (docs/SCANET.md "Correction policies"): from head outputs to
+(status, pose), one function per name in `POLICIES`.
 
-A part predicted `correct` keeps the assembler's pose; `position` replaces its position,
-`rotation` its yaw, `both` both. A new position is the best of the part's seats (our addition)
-that fits the status: for `position` a seat at the assembler's yaw class, for `both` one at
-another yaw class (scored jointly with the rotation head), never the assembler's position.
-Without such a seat, the paper's per-axis argmax (y over whole-plate bins only) gives it, so
-it is always a lattice pose. A predicted yaw equivalent to the assembler's under the part's
-symmetry keeps the assembler's, any other folds to its class representative. With
-`threshold` set, a part is called wrong only when P(not correct) >= threshold.
+`paper` is the paper's own: the argmax status decides; `correct` keeps the assembler's pose,
+`position` replaces its position by the per-axis argmax bins (y over whole-plate bins only, so
+it is always a lattice pose), `rotation` its yaw by the rotation head's argmax, `both` both.
+A predicted yaw equivalent to the assembler's under the part's symmetry keeps the
+assembler's, any other folds to its class representative. It never reads the seat head.
+With `threshold` set, a part is called wrong only when P(not correct) >= threshold.
 
-Two other policies read the seat head (docs/SCANET.md): `seat-check` moves a position only
-when the seat head gives the new seat more probability than keeping the assembler's
-position; `seats` lets the seat head alone decide (its most likely seat: row 0 keeps the
-position), and with `threshold` set moves a part only when the seat head gives keeping its
-pose less than 1 - threshold. The default is the paper's.
+The others read the seat head (our addition): `seat-position` takes a new position from the
+best seat that fits the status (at the assembler's yaw class for `position`, at another one
+for `both`, scored with the rotation head; never the assembler's position); `seat-check`
+moves to that seat only when the seat head gives it more probability than keeping the
+assembler's position; `seats` lets the seat head alone decide (its most likely seat: row 0
+keeps the position), and with `threshold` set moves a part only when the seat head gives
+keeping its pose less than 1 - threshold. Without a fitting seat, each falls back to the
+paper's pose.
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -27,8 +29,6 @@ from legoeca.assembly import STATUSES, Pose
 from legoeca.parts.catalog import Part
 
 from .lattice import ORIGIN, bins_pose, fold_yaw
-
-POLICIES = ("paper", "seat-check", "seats")
 
 
 @dataclass(frozen=True)
@@ -93,8 +93,8 @@ def _same_yaw(part: Part, rows: np.ndarray, yaw: int) -> np.ndarray:
 def best_seat(part: Part, current: Pose, heads: PartHeads, status: str) -> Pose | None:
     """The most likely seat for a part whose position is wrong: at the assembler's yaw class
     for `position`, at another one for `both` (seat and yaw probabilities multiplied); never
-    at the assembler's position. None when no seat fits."""
-    if not heads.has_seats:
+    at the assembler's position. None when no seat fits, or the status keeps the position."""
+    if status not in ("position", "both") or not heads.has_seats:
         return None
     rows = np.asarray(heads.seats)
     same_yaw = _same_yaw(part, rows, current.yaw)
@@ -142,6 +142,75 @@ def seat_decision(
     return status, Pose.from_half(int(row[0]), int(row[1]), int(row[2]), yaw)
 
 
+def _new_yaw(part: Part, current: Pose, heads: PartHeads, status: str) -> int:
+    """The rotation head's yaw when the status says the yaw is wrong (folded to its class;
+    the assembler's when equivalent), else the assembler's."""
+    yaw = int(np.argmax(heads.rotation))
+    if status in ("rotation", "both") and not part.yaws_equivalent(yaw, current.yaw):
+        return fold_yaw(part, yaw)
+    return current.yaw
+
+
+def _heads_pose(part: Part, current: Pose, heads: PartHeads, status: str) -> Pose:
+    """The paper's new pose for a status: the per-axis argmax position where the status says
+    the position is wrong, the rotation head's yaw where it says the yaw is wrong."""
+    yaw = _new_yaw(part, current, heads, status)
+    if status in ("position", "both"):
+        bx, by, bz = best_position(heads)
+        return bins_pose(bx, by, bz, yaw)
+    return Pose(current.x, current.y, current.z, yaw)
+
+
+def paper_policy(
+    part: Part, current: Pose, heads: PartHeads, threshold: float | None = None
+) -> tuple[str, Pose]:
+    """The paper's policy: the status head decides, the position and rotation heads give the
+    new pose; the seats are never read."""
+    status = decide_status(heads.status, threshold)
+    return status, _heads_pose(part, current, heads, status)
+
+
+def seat_position_policy(
+    part: Part, current: Pose, heads: PartHeads, threshold: float | None = None
+) -> tuple[str, Pose]:
+    """The paper's, with a new position taken from the best seat that fits the status (the
+    per-axis argmax where none fits)."""
+    status = decide_status(heads.status, threshold)
+    seat = best_seat(part, current, heads, status)
+    return status, seat or _heads_pose(part, current, heads, status)
+
+
+def seat_check_policy(
+    part: Part, current: Pose, heads: PartHeads, threshold: float | None = None
+) -> tuple[str, Pose]:
+    """`seat-position`, but a move to a seat happens only when the seat head gives that seat
+    more probability than keeping the assembler's position."""
+    status = decide_status(heads.status, threshold)
+    seat = best_seat(part, current, heads, status)
+    if seat is not None and keeps_position(heads, current, seat):
+        if status == "position":
+            return "correct", current
+        return "rotation", Pose(current.x, current.y, current.z, seat.yaw)
+    return status, seat or _heads_pose(part, current, heads, status)
+
+
+def seats_policy(
+    part: Part, current: Pose, heads: PartHeads, threshold: float | None = None
+) -> tuple[str, Pose]:
+    """The seat head alone decides (`seat_decision`); the paper's policy without seats."""
+    decided = seat_decision(part, current, heads, threshold)
+    return decided if decided is not None else paper_policy(part, current, heads, threshold)
+
+
+# every policy by name (docs/SCANET.md "Correction policies"); `paper` is the default
+POLICIES: dict[str, Callable[..., tuple[str, Pose]]] = {
+    "paper": paper_policy,
+    "seat-position": seat_position_policy,
+    "seat-check": seat_check_policy,
+    "seats": seats_policy,
+}
+
+
 def correct_part(
     part: Part,
     current: Pose,
@@ -152,31 +221,7 @@ def correct_part(
     """The (status, pose) `policy` gives one part whose assembler pose is `current`."""
     if policy not in POLICIES:
         raise ValueError(f"unknown SCANet policy {policy!r} (not one of {', '.join(POLICIES)})")
-    if policy == "seats":
-        decided = seat_decision(part, current, heads, threshold)
-        if decided is not None:
-            return decided
-    status = decide_status(heads.status, threshold)
-    if status == "correct":
-        return status, current
-    if status in ("position", "both"):
-        seat = best_seat(part, current, heads, status)
-        checked = policy == "seat-check"
-        if seat is not None and checked and keeps_position(heads, current, seat):
-            if status == "position":
-                return "correct", current
-            return "rotation", Pose(current.x, current.y, current.z, seat.yaw)
-        if seat is not None:
-            return status, seat
-    yaw = int(np.argmax(heads.rotation))
-    if status in ("rotation", "both") and not part.yaws_equivalent(yaw, current.yaw):
-        yaw = fold_yaw(part, yaw)
-    else:
-        yaw = current.yaw
-    if status in ("position", "both"):
-        bx, by, bz = best_position(heads)
-        return status, bins_pose(bx, by, bz, yaw)
-    return status, Pose(current.x, current.y, current.z, yaw)
+    return POLICIES[policy](part, current, heads, threshold)
 
 
 def correct_parts(

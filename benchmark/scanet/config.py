@@ -1,7 +1,8 @@
 """SCANet's configuration: network sizes and training settings, read from a JSON file.
 
-`configs/small.json` (CPU-sized) and `configs/paper.json` (the published sizes) ship with the
-package; any other JSON file with the same keys works (docs/SCANET.md lists them).
+`configs/small.json` (CPU-sized), `configs/paper.json` (the published sizes), `configs/tiny.json`
+and the ablation configs (`small-wo-ar`, ...) ship with the package; any other JSON file with
+the same keys works (docs/SCANET.md lists them).
 """
 
 from __future__ import annotations
@@ -16,6 +17,11 @@ from benchmark.errors import BenchError
 CONFIG_DIR = Path(__file__).parent / "configs"
 GRID = 130  # occupancy cells per axis, and position bins per axis (docs/SCANET.md)
 PART_GRID = 64  # a part's own 65³ voxel grid (legoeca.assembly.part_grid), cut to 64³
+CHOICES = {
+    "query_voxels": ("yaw", "canonical", "posed"),
+    "part_code": ("mean", "concat"),
+    "positions": ("input", "every-layer"),
+}
 
 
 @dataclass(frozen=True)
@@ -45,6 +51,15 @@ class ScanetConfig:
     resnet_blocks: tuple[int, ...] = (1, 1, 1)
     max_seats: int = 512  # seats scored per part (the most-voted; docs/SCANET.md)
     colour_blur: int = 9  # box filter (full-size pixels, odd) before seat colours are read
+    # Table 2's ablations (docs/SCANET.md "Ablations"): False removes that part of the network
+    assembly_branch: bool = True  # the Assemble-Shape branch (render and shape after); w.o. AR
+    image_encoder: bool = True  # the query's 2-D image encoder of the part's crop; w.o. IM
+    pose_encoder: bool = True  # the query's 6-D pose MLP; w.o. 6D
+    # fidelity switches (docs/SCANET.md "Deviations"); the defaults keep the `small` model
+    query_voxels: str = "yaw"  # the query's part voxels: "yaw", "canonical" or "posed" (R and T)
+    part_code: str = "mean"  # the bottleneck's part-type code: "mean" or "concat" (unique types)
+    part_types: int = 5  # type slots of "concat" (the reference's 5)
+    positions: str = "input"  # the sine encodings: "input" (added once) or "every-layer" (DETR's)
     # training
     lr: float = 1e-3
     weight_decay: float = 1e-4
@@ -77,6 +92,14 @@ class ScanetConfig:
             problems.append(f"colour_blur {self.colour_blur} must be an odd number >= 1")
         if self.max_seats < 1:
             problems.append(f"max_seats {self.max_seats} must be >= 1")
+        for name in ("assembly_branch", "image_encoder", "pose_encoder"):
+            if not isinstance(getattr(self, name), bool):
+                problems.append(f"{name} {getattr(self, name)!r} must be true or false")
+        for name, allowed in CHOICES.items():
+            if getattr(self, name) not in allowed:
+                problems.append(f"{name} {getattr(self, name)!r} is not one of {allowed}")
+        if self.part_types < 1:
+            problems.append(f"part_types {self.part_types} must be >= 1")
         if len(self.hourglass) < 2 or self.stacks < 1 or self.decoder_layers < 1:
             problems.append("need >= 2 hourglass dims, >= 1 stack, >= 1 decoder layer")
         if problems:
@@ -107,14 +130,21 @@ class ScanetConfig:
             raise BenchError(f"{source}: {exc}") from None
 
 
+def config_names() -> list[str]:
+    """The shipped configs' names (`configs/*.json`), sorted."""
+    return sorted(p.stem for p in CONFIG_DIR.glob("*.json"))
+
+
 def load_config(name_or_path: str) -> ScanetConfig:
-    """`small`, `paper`, `tiny` (a smoke test: trains in seconds, learns nothing), or a JSON
-    file path; a bad one is a one-line BenchError."""
+    """A shipped config by name (`small`, `paper`, `tiny`: a smoke test that trains in seconds
+    and learns nothing, and the ablations), or a JSON file path; a bad one is a one-line
+    BenchError."""
     path = CONFIG_DIR / f"{name_or_path}.json"
     if not path.is_file():
         path = Path(name_or_path)
     if not path.is_file():
-        raise BenchError(f"SCANet config {name_or_path!r}: not small, paper, tiny or a JSON file")
+        names = ", ".join(config_names())
+        raise BenchError(f"SCANet config {name_or_path!r}: not one of {names}, nor a JSON file")
     try:
         data = json.loads(path.read_text())
     except (OSError, ValueError) as exc:

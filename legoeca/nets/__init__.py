@@ -4,12 +4,15 @@ Importing this package imports torch; nothing outside learned models should impo
 """
 
 from .blocks import ConvBnRelu, Residual
+from .detr import DetrDecoderLayer, DetrEncoderLayer
 from .hourglass import ShapeConditionedHourglass
 from .resnet import SmallResNet
 from .voxels import ShapeEncoder, VoxelCodeEncoder, project_to_image
 
 __all__ = [
     "ConvBnRelu",
+    "DetrDecoderLayer",
+    "DetrEncoderLayer",
     "Residual",
     "ShapeConditionedHourglass",
     "ShapeEncoder",

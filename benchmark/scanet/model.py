@@ -6,6 +6,10 @@ answer; the others feed the auxiliary losses): `status` (B, P, 4), `rotation` (B
 `x`, `y`, `z` (B, P, 130) (the position head predicts offsets from the assembler's bins, gathered
 into absolute bins), and `seats` (B, P, C) (one score per seat, `SEAT_PAD` on padded seats).
 Padded parts are never encoded, never attended to, and their rows are meaningless.
+
+The config's switches (docs/SCANET.md "Ablations", "Deviations") remove the Assemble-Shape
+branch, the query's image encoder or its pose MLP, and choose the query voxels, the part code
+and where the positional terms go; their defaults build the model of `small` checkpoints.
 """
 
 from __future__ import annotations

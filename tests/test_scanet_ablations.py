@@ -95,6 +95,14 @@ def test_default_switches_keep_todays_numerics(name):
     np.testing.assert_allclose(float(scanet_loss(outputs, batch, config)["loss"]), loss, rtol=1e-5)
 
 
+def test_a_config_saved_before_the_switches_loads_as_the_same_config():
+    for name in ("tiny", "small"):
+        config = load_config(name)
+        old = {k: v for k, v in config.to_dict().items() if k not in SWITCHES}
+        assert ScanetConfig.from_dict(old) == config
+        assert ScanetConfig.from_dict(old).to_dict() == config.to_dict()
+
+
 def outputs_of(model: Scanet, batch: dict) -> list[torch.Tensor]:
     with torch.no_grad():
         return [o[k] for o in model(batch) for k in HEADS]

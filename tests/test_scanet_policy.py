@@ -9,8 +9,9 @@ import numpy as np
 import pytest
 
 from benchmark.scanet.config import GRID
+from benchmark.scanet.lattice import pose_bins
 from benchmark.scanet.policy import POLICIES, PartHeads, correct_part, correct_parts
-from legoeca.assembly import Pose
+from legoeca.assembly import Assembly, Pose
 from legoeca.parts import default_catalog
 
 CUR = Pose(1.5, 3, -2.0, 1)  # bins x 68, y 22, z 61
@@ -112,3 +113,22 @@ def test_correct_parts_applies_the_named_policy_to_every_part(parts):
     assert correct_parts([asym], [CUR], [h]) == [("position", Pose(-2.5, 3, 2.5, 1))]
     with pytest.raises(ValueError, match="unknown SCANet policy 'best'.*seat-position"):
         correct_part(asym, CUR, h, policy="best")
+
+
+def test_paper_positions_keep_the_part_inside_the_grid(parts):
+    """The argmax runs over the bins where the part stays in the 130³ grid (the benchmark
+    refuses an answer that leaves it): the most likely of those, here the nearest."""
+    asym, _ = parts
+    shape = Assembly(default_catalog())
+    near = lambda t: np.exp(-np.abs(np.arange(GRID) - t))  # noqa: E731 (peaks at bin t)
+    for x, y, z, yaw in [(129, 128, 0, 0), (0, 129, 129, 1), (128, 0, 1, 3)]:
+        h = heads(3, yaw, near(x), near(y), near(z))
+        status, pose = correct_part(asym, CUR, h)
+        vox = shape.part_voxels(asym, pose)
+        assert status == "both" and pose.yaw == yaw
+        assert vox.min() >= 0 and vox.max() < GRID
+        local = asym.voxels_at(yaw)
+        lo, hi = -local.min(0), GRID - 1 - local.max(0)
+        want = np.clip([x, y, z], lo, hi)
+        want[1] -= (want[1] - 16) % 2 if want[1] == hi[1] else -((want[1] - 16) % 2)
+        assert pose_bins(pose) == tuple(int(v) for v in want)

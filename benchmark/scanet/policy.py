@@ -28,6 +28,7 @@ import numpy as np
 from legoeca.assembly import STATUSES, Pose
 from legoeca.parts.catalog import Part
 
+from .config import GRID
 from .lattice import ORIGIN, bins_pose, fold_yaw
 
 
@@ -72,12 +73,20 @@ def decide_status(status: np.ndarray, threshold: float | None = None) -> str:
     return STATUSES[1 + int(np.argmax(status[1:]))]
 
 
-def best_position(heads: PartHeads) -> tuple[int, int, int]:
-    """Per-axis argmax bins; y only over whole-plate bins (same parity as the origin's)."""
-    y = np.full_like(np.asarray(heads.y, float), -np.inf)
-    even = slice(ORIGIN[1] % 2, None, 2)
-    y[even] = np.asarray(heads.y, float)[even]
-    return int(np.argmax(heads.x)), int(np.argmax(y)), int(np.argmax(heads.z))
+def best_position(heads: PartHeads, part: Part | None = None, yaw: int = 0) -> tuple[int, int, int]:
+    """Per-axis argmax bins; y only over whole-plate bins (same parity as the origin's). With
+    `part`, only over the bins where the part at `yaw` stays inside the grid, as the benchmark
+    requires of an answer (the grid is a box, so this holds per axis)."""
+    allowed = np.ones((3, GRID), bool)
+    allowed[1, (ORIGIN[1] + 1) % 2 :: 2] = False
+    if part is not None:
+        vox, bins = part.voxels_at(yaw), np.arange(GRID)
+        allowed &= (bins + vox.min(0)[:, None] >= 0) & (bins + vox.max(0)[:, None] < GRID)
+    scores = [np.asarray(h, float) for h in (heads.x, heads.y, heads.z)]
+    x, y, z = (
+        int(np.argmax(np.where(ok, v, -np.inf))) for ok, v in zip(allowed, scores, strict=True)
+    )
+    return x, y, z
 
 
 def _at(rows: np.ndarray, pose: Pose) -> np.ndarray:
@@ -156,7 +165,7 @@ def _heads_pose(part: Part, current: Pose, heads: PartHeads, status: str) -> Pos
     the position is wrong, the rotation head's yaw where it says the yaw is wrong."""
     yaw = _new_yaw(part, current, heads, status)
     if status in ("position", "both"):
-        bx, by, bz = best_position(heads)
+        bx, by, bz = best_position(heads, part, yaw)
         return bins_pose(bx, by, bz, yaw)
     return Pose(current.x, current.y, current.z, yaw)
 

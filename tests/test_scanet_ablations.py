@@ -11,7 +11,7 @@ import hashlib
 import numpy as np
 import pytest
 import torch
-from test_scanet_precision import hand_batch, reduced
+from test_scanet_precision import hand_batch, reduced, single_thread  # noqa: F401 (autouse)
 
 from benchmark.errors import BenchError
 from benchmark.scanet.config import ScanetConfig, config_names, load_config
@@ -45,14 +45,6 @@ FORWARD = {
     "small": (17.695435, [3.249135, 4.533478, 148.13924, 138.872257, 131.377114, 7.246328]),
 }
 HEADS = ("status", "rotation", "x", "y", "z", "seats")
-
-
-@pytest.fixture(scope="module", autouse=True)
-def one_thread():
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(threads)
 
 
 @functools.cache

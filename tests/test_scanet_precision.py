@@ -17,11 +17,14 @@ from legoeca.parts import default_catalog
 
 
 @pytest.fixture(scope="module", autouse=True)
-def one_thread():
-    threads = torch.get_num_threads()
+def single_thread():
+    """One torch thread for the module: the pinned numbers then do not depend on the cores."""
+    before = torch.get_num_threads()
     torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(threads)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(before)
 
 
 def hand_batch(config: ScanetConfig, table: PartTable, parts=(3, 2), seats=5, seed=0) -> dict:

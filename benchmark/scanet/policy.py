@@ -186,7 +186,7 @@ def seat_position_policy(
     per-axis argmax where none fits)."""
     status = decide_status(heads.status, threshold)
     seat = best_seat(part, current, heads, status)
-    return status, seat or _heads_pose(part, current, heads, status)
+    return status, seat if seat is not None else _heads_pose(part, current, heads, status)
 
 
 def seat_check_policy(
@@ -200,7 +200,7 @@ def seat_check_policy(
         if status == "position":
             return "correct", current
         return "rotation", Pose(current.x, current.y, current.z, seat.yaw)
-    return status, seat or _heads_pose(part, current, heads, status)
+    return status, seat if seat is not None else _heads_pose(part, current, heads, status)
 
 
 def seats_policy(

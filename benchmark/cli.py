@@ -159,7 +159,7 @@ def list_cmd() -> None:
 )
 @click.option(
     "--policy",
-    type=click.Choice(POLICIES),
+    type=click.Choice(list(POLICIES)),
     default=None,
     help="scanet: the correction policy (docs/SCANET.md; default: paper).",
 )

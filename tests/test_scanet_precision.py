@@ -6,13 +6,16 @@ from __future__ import annotations
 
 import dataclasses
 
+import numpy as np
 import pytest
 import torch
 
-from benchmark.scanet.config import GRID, ScanetConfig, load_config
-from benchmark.scanet.data import TOP_POINTS, PartTable
+from benchmark.scanet.config import GRID, ScanetConfig, config_names, load_config
+from benchmark.scanet.data import TOP_POINTS, PartTable, collate, pixel_index, prepare
 from benchmark.scanet.loss import scanet_loss
 from benchmark.scanet.model import Scanet
+from legoeca.assembly import Assembly, Placement, Pose
+from legoeca.camera import Camera
 from legoeca.parts import default_catalog
 
 
@@ -82,6 +85,10 @@ def hand_batch(config: ScanetConfig, table: PartTable, parts=(3, 2), seats=5, se
     }
 
 
+def paper_sized(name: str) -> bool:
+    return load_config(name).image_size >= 512
+
+
 def reduced(name: str) -> ScanetConfig:
     """A shipped config at a smaller input for CPU speed: every width and depth as shipped;
     `paper`-sized configs at a 32 px image (the smallest its strides allow), 16 px crops and
@@ -89,7 +96,7 @@ def reduced(name: str) -> ScanetConfig:
     config = load_config(name)
     if name == "tiny":
         return config
-    if config.image_size >= 512:
+    if paper_sized(name):
         return dataclasses.replace(config, image_size=32, crop_size=16, voxel_pool=10)
     return dataclasses.replace(config, image_size=64, crop_size=32)
 
@@ -116,7 +123,7 @@ def bf16_step(config: ScanetConfig, parts=(3, 2), train: bool = True, frozen=())
     }
 
 
-@pytest.mark.parametrize("name", ["tiny", "small", "small-wo-ar", "small-wo-im", "small-wo-6d-im"])
+@pytest.mark.parametrize("name", [n for n in config_names() if not paper_sized(n)])
 def test_forward_and_backward_under_bf16_autocast(name):
     """At 64 px (docs: `reduced`): the dtype mixing does not depend on the input size."""
     config = reduced(name)
@@ -137,7 +144,7 @@ def test_paper_under_bf16_autocast():
     assert step["grads_finite"]
 
 
-@pytest.mark.parametrize("name", ["paper-wo-ar", "paper-wo-im", "paper-wo-6d-im"])
+@pytest.mark.parametrize("name", [n for n in config_names() if paper_sized(n) and n != "paper"])
 def test_paper_ablations_under_bf16_autocast(name):
     """As `paper`, with the shape encoders and the hourglass frozen: the backward pass then
     skips them (their bf16 backward is `paper`'s), and covers everything an ablation changes."""
@@ -147,3 +154,39 @@ def test_paper_ablations_under_bf16_autocast(name):
     assert step["dtypes"] == {torch.bfloat16}
     assert all(bool(torch.isfinite(v)) for v in step["terms"].values())
     assert step["grads_finite"]
+
+
+def test_hand_batch_has_the_tensors_collate_makes():
+    """`hand_batch` stands in for `collate([prepare(...)])`: the same keys, dtypes and
+    per-dimension layout, from one real example on a base plate."""
+    config = load_config("tiny")
+    table = PartTable(default_catalog(), config.part_pool)
+    shape = Assembly.from_placements([Placement("3958", Pose(0, 0, 0, 0), 15)], table.catalog)
+    cam = Camera.fit_points(np.array([[-200.0, 0, -200], [200, 200, 200]]), width=64, height=64)
+    poses = [Pose(0, 1, 0, 0), Pose(1.5, 1, -1, 1)]
+    image = torch.full((3, 64, 64), 200, dtype=torch.uint8)
+    real = collate(
+        [
+            prepare(
+                config,
+                table,
+                manual_image=image,
+                render=image,
+                crops=torch.zeros(2, 3, 24, 24, dtype=torch.uint8),
+                occupancy_before=shape.occupancy(),
+                occupancy_after=shape.occupancy(),
+                pixels=torch.from_numpy(pixel_index(cam, config)),
+                camera=cam,
+                shape=shape,
+                part_ids=["3001", "3004"],
+                predicted=poses,
+                correct=poses,
+                statuses=[0, 0],
+            )
+        ]
+    )
+    made = hand_batch(config, table, parts=(2,), seats=real["seats"].shape[2])
+    assert set(made) == set(real)
+    for key, value in real.items():
+        assert made[key].dtype == value.dtype, key
+        assert made[key].shape == value.shape, key

@@ -458,29 +458,45 @@ def test_policy_takes_the_best_seat_that_fits_the_status():
     seat = np.array([0.5, 0.1, 0.2, 0.15, 0.05])
     h = dataclasses.replace(_heads(1, 0, 60, 22, 70), seats=seats, seat=seat)
     # position: the best seat at the assembler's yaw class, not the assembler's position
-    assert correct_part(asym, cur, h) == ("position", Pose(2, 2, 2, 1))
+    assert correct_part(asym, cur, h, policy="seat-position") == ("position", Pose(2, 2, 2, 1))
     # both: another yaw class, seat and rotation probabilities multiplied
     both = dataclasses.replace(h, status=np.eye(4)[3], rotation=np.array([0, 0, 0.1, 0.9]))
-    assert correct_part(asym, cur, both) == ("both", Pose(3, 1, 3, 3))  # 0.15 * 0.9
+    assert correct_part(asym, cur, both, policy="seat-position") == (
+        "both",
+        Pose(3, 1, 3, 3),
+    )  # 0.15 * 0.9
     turned = dataclasses.replace(both, rotation=np.array([0, 0, 0.9, 0.1]))
-    assert correct_part(asym, cur, turned) == ("both", Pose(1.5, 3, 4, 2))  # 0.05 * 0.9
+    assert correct_part(asym, cur, turned, policy="seat-position") == (
+        "both",
+        Pose(1.5, 3, 4, 2),
+    )  # 0.05 * 0.9
     # a two-fold part: yaw 3 is yaw 1, the assembler's, so only the yaw-2 seat fits `both`
-    assert correct_part(two_fold, cur, both) == ("both", Pose(1.5, 3, 4, 2))
+    assert correct_part(two_fold, cur, both, policy="seat-position") == ("both", Pose(1.5, 3, 4, 2))
     # no seat fits (or none at all): the per-axis argmax, as without seats
     only_here = dataclasses.replace(h, seats=seats[:1], seat=seat[:1])
-    assert correct_part(asym, cur, only_here) == ("position", Pose(-2.5, 3, 2.5, 1))
+    assert correct_part(asym, cur, only_here, policy="seat-position") == (
+        "position",
+        Pose(-2.5, 3, 2.5, 1),
+    )
     empty = dataclasses.replace(h, seats=np.zeros((0, 4), int), seat=np.zeros(0))
-    assert correct_part(asym, cur, empty) == correct_part(asym, cur, _heads(1, 0, 60, 22, 70))
+    assert correct_part(asym, cur, empty, policy="seat-position") == correct_part(
+        asym, cur, _heads(1, 0, 60, 22, 70)
+    )
     # rotation never reads the seats
     rot_only = dataclasses.replace(h, status=np.eye(4)[2], rotation=np.eye(4)[0])
-    assert correct_part(asym, cur, rot_only) == ("rotation", Pose(1.5, 3, -2.0, 0))
+    assert correct_part(asym, cur, rot_only, policy="seat-position") == (
+        "rotation",
+        Pose(1.5, 3, -2.0, 0),
+    )
     # seat-check: a move needs more seat probability than keeping the position (row 0: 0.5)
     check = {"policy": "seat-check"}
     assert correct_part(asym, cur, h, **check) == ("correct", cur)
     assert correct_part(asym, cur, both, **check) == ("rotation", Pose(1.5, 3, -2.0, 3))
     sure = dataclasses.replace(h, seat=np.array([0.1, 0.1, 0.6, 0.15, 0.05]))
     assert correct_part(asym, cur, sure, **check) == ("position", Pose(2, 2, 2, 1))
-    assert correct_part(asym, cur, empty, **check) == correct_part(asym, cur, empty)
+    assert correct_part(asym, cur, empty, **check) == correct_part(
+        asym, cur, empty, policy="seat-position"
+    )
     # seats: the seat head's argmax decides, whatever the status head says
     seats_only = {"policy": "seats"}
     assert correct_part(asym, cur, h, **seats_only) == ("correct", cur)  # row 0
@@ -492,7 +508,9 @@ def test_policy_takes_the_best_seat_that_fits_the_status():
     )
     assert correct_part(asym, cur, spin, **seats_only) == ("rotation", Pose(1.5, 3, -2.0, 2))
     assert correct_part(two_fold, cur, spin, **seats_only) == ("rotation", Pose(1.5, 3, -2.0, 2))
-    assert correct_part(asym, cur, empty, **seats_only) == correct_part(asym, cur, empty)
+    assert correct_part(asym, cur, empty, **seats_only) == correct_part(
+        asym, cur, empty, policy="seat-position"
+    )
     # seats with a threshold: a move needs P(not the assembler's pose) >= threshold, where the
     # assembler's pose counts every seat at its position and an equivalent yaw
     assert correct_part(asym, cur, sure, threshold=0.95, **seats_only) == ("correct", cur)
@@ -638,7 +656,7 @@ def test_train_errors_are_one_line(trained, tiny_data, tiny_config, tmp_path):
     res = runner.invoke(bench, [*base, "--config", str(other), "--out", str(trained), "--resume"])
     assert res.exit_code == 2 and "another config (d_model differ)" in res.output
     res = runner.invoke(bench, [*base, "--config", "nope", "--out", str(tmp_path)])
-    assert res.exit_code == 2 and "not small, paper, tiny or a JSON file" in res.output
+    assert res.exit_code == 2 and "nor a JSON file" in res.output
     with pytest.raises(BenchError, match="no test split"):
         check_split(tiny_data, "test")
 

@@ -68,7 +68,7 @@ def manifest_sha256(folder: Path) -> str:
 
 
 def _check_same_config(config: ScanetConfig, state: dict, path: Path) -> None:
-    saved = dict(state["config"])
+    saved = ScanetConfig.from_dict(state["config"], str(path)).to_dict()  # new keys filled in
     mine = config.to_dict()
     diff = sorted(
         k for k in set(saved) | set(mine) if k != "epochs" and saved.get(k) != mine.get(k)

@@ -253,6 +253,10 @@ def run(
         click.echo(f"Error: {exc}", err=True)
         sys.exit(1)
     click.echo(write_run_outputs(out, results, manuals, config, source, pictures))
+    from benchmark.html_report import REPORT, report_runs
+
+    page = report_runs([out], out / REPORT, lambda: manuals, workers, progress)
+    click.echo(f"wrote {page} (open it in a browser; the step pictures are in {out}/steps)")
 
 
 @main.command()
@@ -329,6 +333,36 @@ def score(per_part: Path) -> None:
         raise BenchError(f"{per_part}: {exc}") from None
     name = _corrector_name(per_part.parent / "results.json")
     click.echo(format_table(metrics, table_title(name, df), name))
+
+
+@main.command()
+@click.argument("runs", nargs=-1, required=True, type=click.Path(file_okay=False, path_type=Path))
+@click.option(
+    "--out",
+    type=click.Path(dir_okay=False, path_type=Path),
+    default=None,
+    help="HTML file to write (default with one run: RUN/report.html).",
+)
+@click.option(
+    "--workers",
+    type=WORKERS,
+    default=1,
+    show_default=True,
+    help="Processes drawing missing step pictures.",
+)
+@click.option(
+    "--progress/--no-progress", default=True, show_default=True, help="Show a progress bar."
+)
+@user_errors
+def report(runs: tuple[Path, ...], out: Path | None, workers: int, progress: bool) -> None:
+    """Write the HTML report of run folder RUN, or of several runs side by side."""
+    from benchmark.html_report import REPORT, report_runs
+
+    if out is None:
+        if len(runs) > 1:
+            raise BenchError("give --out FILE.html to compare several runs")
+        out = runs[0] / REPORT
+    click.echo(f"wrote {report_runs(list(runs), out, workers=workers, progress=progress)}")
 
 
 def _corrector_name(results_json: Path) -> str:

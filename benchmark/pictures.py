@@ -16,7 +16,7 @@ import numpy as np
 import pandas as pd
 from PIL import Image, ImageDraw
 
-from legoeca.assembly import Placement, Pose
+from benchmark.steps import boxes, step_scene
 from legoeca.manual import Manual
 from legoeca.scene import scene_items
 
@@ -46,52 +46,16 @@ def pick_steps(df: pd.DataFrame, n: int) -> list[tuple[str, int]]:
     return chosen
 
 
-def _pose(row: pd.Series, who: str) -> Pose:
-    return Pose(
-        float(row[f"{who}_x"]), int(row[f"{who}_y"]), float(row[f"{who}_z"]), int(row[f"{who}_yaw"])
-    )
-
-
-def _boxes(masks: np.ndarray, indices: list[int]) -> dict[int, tuple[int, int, int, int]]:
-    """Pixel boxes (left, top, right, bottom) of the visible pixels of some render items."""
-    out = {}
-    for i in indices:
-        rows, cols = np.nonzero(masks == i)
-        if len(rows):
-            out[i] = (
-                int(cols.min()) - 2,
-                int(rows.min()) - 2,
-                int(cols.max()) + 2,
-                int(rows.max()) + 2,
-            )
-    return out
-
-
 def draw_step(manual: Manual, rows: pd.DataFrame, step: int, renderer, path: str | Path) -> None:
     """Write the three-panel picture of one step of one manual (rows: that manual's rows)."""
+    scene = step_scene(manual, rows, step)
     rows = rows.sort_values(["step", "part"], kind="stable")
     hist = rows[rows.step < step]
     cur = rows[rows.step == step]
-    color_of = {
-        (int(k), int(i)): p.color for k, s in enumerate(manual.steps) for i, p in enumerate(s.parts)
-    }
-    history = [
-        Placement(str(r["part_id"]), _pose(r, "cor"), color_of[(int(r["step"]), int(r["part"]))])
-        for _, r in hist.iterrows()
-    ]
-    cur_colors = [color_of[(step, int(p))] for p in cur["part"]]
-    before = [
-        Placement(str(r["part_id"]), _pose(r, "asm"), c)
-        for (_, r), c in zip(cur.iterrows(), cur_colors, strict=True)
-    ]
-    after = [
-        Placement(str(r["part_id"]), _pose(r, "cor"), c)
-        for (_, r), c in zip(cur.iterrows(), cur_colors, strict=True)
-    ]
+    history, before, after = scene.history, scene.before, scene.after
     cam = manual.camera
-    truth = [p for s in manual.steps[: step + 1] for p in s.parts]
     manual_img = renderer.render(
-        scene_items(truth), cam, color=True, masks=False, depth=False
+        scene_items(scene.truth), cam, color=True, masks=False, depth=False
     ).color
     res_b = renderer.render(scene_items(history + before), cam, color=True, masks=True, depth=False)
     res_a = renderer.render(scene_items(history + after), cam, color=True, masks=True, depth=False)
@@ -118,7 +82,7 @@ def draw_step(manual: Manual, rows: pd.DataFrame, step: int, renderer, path: str
         draw = ImageDraw.Draw(pil)
         masks = res_b.masks if RED in groups else res_a.masks
         for colour, idx in groups.items():
-            for box in _boxes(masks, [int(i) for i in idx]).values():
+            for box in boxes(masks, [int(i) for i in idx]).values():
                 draw.rectangle(box, outline=colour, width=2)
         framed = Image.new("RGB", (pil.width, pil.height + CAPTION_H), "white")
         framed.paste(pil, (0, CAPTION_H))

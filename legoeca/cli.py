@@ -318,12 +318,14 @@ def merge(out: Path, parts: tuple[Path, ...]) -> None:
 @user_errors
 def validate(folder: Path) -> None:
     """Check every shard of a dataset against its manifest (presence, sha256, schema, counts)."""
+    from .card import check_card
     from .shards import validate as check
 
     m = check(folder)
+    note = check_card(folder, m)
     click.echo(
         f"{folder}: OK, {len(m.shards)} shards, {sum(s.manuals for s in m.shards)} "
-        f"manuals, {m.examples} examples"
+        f"manuals, {m.examples} examples; {note}"
     )
 
 
@@ -365,14 +367,27 @@ def show(folder: Path, index: int, out: Path) -> None:
     is_flag=True,
     help="Report on the intact shards of an incomplete or damaged dataset.",
 )
+@click.option(
+    "--card",
+    is_flag=True,
+    help="Also add the figures to the dataset card (FOLDER/README.md, croissant.json, card/).",
+)
 @user_errors
-def stats(folder: Path, out: Path, allow_partial: bool) -> None:
+def stats(folder: Path, out: Path, allow_partial: bool, card: bool) -> None:
     """Draw the paper's figure-3 distributions of a generated dataset, and write them as tables."""
     from .stats import compute_stats, format_summary, write_stats
 
+    if card and allow_partial:
+        raise UserError("--card describes a whole dataset; it cannot be used with --allow-partial")
     result = write_stats(compute_stats(folder, allow_partial=allow_partial), out)
     click.echo(format_summary(result))
     click.echo(f"wrote fig3a/b/c (.png, .csv) and summary.json to {out}")
+    if card:
+        from .card import add_stats
+        from .shards import validate as check
+
+        add_stats(folder, check(folder), result, out)
+        click.echo(f"added the figures to the card: {folder}/README.md, croissant.json, card/")
 
 
 if __name__ == "__main__":

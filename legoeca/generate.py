@@ -403,6 +403,10 @@ def run_generate(
             made_examples += entry.examples
             for k, v in t.items():
                 timings[k] = timings.get(k, 0.0) + v
+    if manifest.complete:  # the card describes a whole dataset (docs/SHARDS.md)
+        from .card import write_card
+
+        write_card(out_dir, manifest)
     statuses = dict.fromkeys(STATUSES, 0)
     for e in manifest.shards:
         for k, v in e.statuses.items():

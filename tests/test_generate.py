@@ -1,6 +1,7 @@
 """End-to-end generation on tiny configs: determinism across worker counts, resume after an
 interruption, failure reporting, labels consistent with ground truth, and the CLI."""
 
+import calendar
 import json
 import os
 import shutil
@@ -105,11 +106,19 @@ def test_reference_run_is_valid_and_summarised(reference):
     assert not list(out.glob("*.tmp"))
 
 
-def test_two_workers_give_identical_bytes(reference, tmp_path):
+def same_card_date(reference: Path, monkeypatch) -> None:
+    """Make a new card carry the reference card's date (its one field that is not content)."""
+    day = json.loads((reference / "croissant.json").read_text())["datePublished"]
+    epoch = calendar.timegm(time.strptime(day, "%Y-%m-%d"))
+    monkeypatch.setenv("SOURCE_DATE_EPOCH", str(epoch))
+
+
+def test_two_workers_give_identical_bytes(reference, tmp_path, monkeypatch):
     out, _ = reference
+    same_card_date(out, monkeypatch)
     run_generate(tiny(workers=2), tmp_path, progress=False, log=lambda m: None)
     assert digests(tmp_path) == digests(out)
-    for name in digests(out):
+    for name in [*digests(out), "README.md", "croissant.json"]:
         assert (tmp_path / name).read_bytes() == (out / name).read_bytes()
 
 
@@ -171,6 +180,8 @@ def test_resume_redoes_damaged_and_missing_shards(reference, tmp_path):
     assert digests(d) == digests(out)
     assert not list(d.glob("*.tmp"))
     validate(d)
+    for name in ("README.md", "croissant.json"):  # the card of the resumed run is the same
+        assert (d / name).read_bytes() == (out / name).read_bytes()
 
 
 def test_killed_run_resumes_to_the_same_bytes(reference, tmp_path):

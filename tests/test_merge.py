@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 from click.testing import CliRunner
-from test_generate import ASSEMBLER, digests, tiny
+from test_generate import ASSEMBLER, digests, same_card_date, tiny
 
 from legoeca.cli import main
 from legoeca.errors import UserError
@@ -79,7 +79,7 @@ def cli_args(out: Path, *extra: str) -> list[str]:
     ]
 
 
-def test_two_jobs_in_two_processes_plus_merge_equal_one_run(reference, tmp_path):
+def test_two_jobs_in_two_processes_plus_merge_equal_one_run(reference, tmp_path, monkeypatch):
     env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(HERE), *sys.path]))
     parts = [tmp_path / f"part-{i}" for i in range(2)]
     jobs = [
@@ -99,12 +99,14 @@ def test_two_jobs_in_two_processes_plus_merge_equal_one_run(reference, tmp_path)
     assert sorted(digests(parts[1])) == ["shard-00001.h5"]
     with pytest.raises(UserError, match="incomplete run"):
         validate(parts[0])
+    assert not (parts[0] / "README.md").exists()  # a part is no whole dataset: no card
     merged = tmp_path / "merged"
+    same_card_date(reference, monkeypatch)
     r = CliRunner().invoke(main, ["merge", str(merged), *map(str, parts)])
     assert r.exit_code == 0, r.output
     assert "merged 2 parts, 3 shards, 3 manuals" in r.output
     assert (merged / "manifest.json").read_bytes() == (reference / "manifest.json").read_bytes()
-    for name in digests(reference):
+    for name in [*digests(reference), "README.md", "croissant.json"]:
         assert (merged / name).read_bytes() == (reference / name).read_bytes()
     validate(merged)
 

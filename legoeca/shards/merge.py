@@ -129,4 +129,7 @@ def merge_parts(out: Path | str, parts: Sequence[Path | str]) -> Manifest:
         legoeca_version=first.legoeca_version,
     )
     merged.write(out)
+    from ..card import write_card
+
+    write_card(out, merged)
     return merged

@@ -1,0 +1,325 @@
+"""Every step of a benchmark run as small pictures, for the HTML report (docs/BENCHMARK.md,
+"Report").
+
+Per step four thumbnails go into ``RUN/steps/MANUAL/``: the manual image, the noisy copy the
+assembler saw, the assembler's result (the corrected history plus its poses) and the corrected
+result; ``RUN/steps/steps.json`` holds where each of the step's parts is on each picture.
+Everything is rebuilt after the run, in the harness, from per_part.csv, the manuals and the
+run's config: the manual image is drawn as the run drew it, and the noisy copy is drawn from the
+same stream (:func:`legoeca.seeds.bench_noise_rng`), so it is the very image the assembler got.
+Nothing here runs while the corrector does, so nothing it can reach changes.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import shutil
+from collections.abc import Callable, Iterable, Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from legoeca.assembly import Placement, Pose
+from legoeca.manual import Manual
+
+STEPS_DIR = "steps"
+INDEX = "steps.json"
+THUMB = 256  # side of a thumbnail, pixels (at most the run's image size)
+INDEX_VERSION = 1
+#: each picture of a step: its file suffix (renders are flat colour: PNG; noise: JPEG)
+KINDS: dict[str, str] = {"manual": "png", "noisy": "jpg", "asm": "png", "cor": "png"}
+JPEG_QUALITY = 80
+BOX_SCALE = 1000  # boxes are stored as (left, top, right, bottom) in 1/1000 of the image
+
+
+@dataclass(frozen=True)
+class StepScene:
+    """What one step's pictures show, rebuilt from per_part.csv rows and the manual."""
+
+    truth: list[Placement]  # the ground-truth model after the step (the manual image)
+    history: list[Placement]  # the corrected history before the step
+    before: list[Placement]  # the step's parts at the assembler's poses
+    after: list[Placement]  # the step's parts at the corrector's poses
+
+
+def row_pose(row: Any, who: str) -> Pose:
+    """The pose of chain ``who`` (asm, cor, alone, gt) in one per_part.csv row."""
+    return Pose(
+        float(row[f"{who}_x"]), int(row[f"{who}_y"]), float(row[f"{who}_z"]), int(row[f"{who}_yaw"])
+    )
+
+
+def step_scene(manual: Manual, rows: pd.DataFrame, step: int) -> StepScene:
+    """The scenes of step ``step`` of ``manual`` (``rows``: that manual's per_part.csv rows)."""
+    rows = rows.sort_values(["step", "part"], kind="stable")
+    color_of = {
+        (int(k), int(i)): p.color for k, s in enumerate(manual.steps) for i, p in enumerate(s.parts)
+    }
+
+    def placed(frame: pd.DataFrame, who: str) -> list[Placement]:
+        return [
+            Placement(
+                str(r["part_id"]), row_pose(r, who), color_of[(int(r["step"]), int(r["part"]))]
+            )
+            for _, r in frame.iterrows()
+        ]
+
+    cur = rows[rows.step == step]
+    return StepScene(
+        truth=[p for s in manual.steps[: step + 1] for p in s.parts],
+        history=placed(rows[rows.step < step], "cor"),
+        before=placed(cur, "asm"),
+        after=placed(cur, "cor"),
+    )
+
+
+def boxes(masks: np.ndarray, indices: Iterable[int]) -> dict[int, tuple[int, int, int, int]]:
+    """Pixel boxes (left, top, right, bottom) of the visible pixels of some render items."""
+    out = {}
+    for i in indices:
+        rows, cols = np.nonzero(masks == i)
+        if len(rows):
+            out[i] = (
+                int(cols.min()) - 2,
+                int(rows.min()) - 2,
+                int(cols.max()) + 2,
+                int(rows.max()) + 2,
+            )
+    return out
+
+
+def _scaled_boxes(masks: np.ndarray, first: int, n: int) -> list[list[int] | None]:
+    """Boxes of items first..first+n-1 in 1/1000 of the image (None: not visible)."""
+    h, w = masks.shape
+    found = boxes(masks, range(first, first + n))
+    out: list[list[int] | None] = []
+    for i in range(first, first + n):
+        if i not in found:
+            out.append(None)
+            continue
+        left, top, right, bottom = found[i]
+        out.append(
+            [
+                max(0, left * BOX_SCALE // w),
+                max(0, top * BOX_SCALE // h),
+                min(BOX_SCALE, (right + 1) * BOX_SCALE // w),
+                min(BOX_SCALE, (bottom + 1) * BOX_SCALE // h),
+            ]
+        )
+    return out
+
+
+def thumb_size(image_size: int) -> int:
+    """The side of a run's thumbnails."""
+    return min(THUMB, int(image_size))
+
+
+def _thumbnail(image: np.ndarray, side: int):
+    """A nearest-pixel thumbnail: every kept pixel is a pixel of the image, so the noisy
+    copy keeps its full noise (an averaging filter would smooth it away)."""
+    from PIL import Image
+
+    pil = Image.fromarray(np.asarray(image, np.uint8)).convert("RGB")
+    return pil if pil.width == side else pil.resize((side, side), Image.Resampling.NEAREST)
+
+
+def _save(image, path: Path) -> None:
+    """Write one thumbnail (PNG or JPEG by suffix) through a temporary name."""
+    tmp = path.with_name(path.name + ".tmp")
+    if path.suffix == ".jpg":
+        image.save(tmp, "JPEG", quality=JPEG_QUALITY)
+    else:
+        image.save(tmp, "PNG", optimize=True)
+    os.replace(tmp, path)
+
+
+def step_file(manual: str, step: int, kind: str) -> str:
+    """A thumbnail's path inside ``RUN/steps``."""
+    return f"{manual}/{step:03d}-{kind}.{KINDS[kind]}"
+
+
+def step_frames(
+    manual: Manual, rows: pd.DataFrame, config: dict, renderer
+) -> Iterator[tuple[dict[str, np.ndarray], dict[str, list]]]:
+    """Per step of one manual: the full-size manual image, noisy copy, assembler's and
+    corrected renders, and the boxes of the step's parts on the manual, assembler and
+    corrected pictures (``rows``: the manual's per_part.csv rows; ``config``: results.json's).
+
+    The renderer is sized like the run's images. Renders use ``reuse=True``, as the run does:
+    a scene drawn twice (the assembler's shape equal to the truth, identity's corrected shape
+    equal to the shown one) is drawn once.
+    """
+    from benchmark.sources import with_image_size
+    from legoeca.noise import NoiseConfig, apply_noise
+    from legoeca.scene import scene_items
+    from legoeca.seeds import bench_noise_rng
+
+    manual = with_image_size(manual, int(config["image_size"]))
+    noise = NoiseConfig.parse(str(config["noise"]))
+    cam = manual.camera
+    for k, step in enumerate(manual.steps):
+        scene = step_scene(manual, rows, k)
+        truth = renderer.render(scene_items(scene.truth), cam, depth=False, reuse=True)
+        rng = bench_noise_rng(int(config["seed"]), manual.seed, k)
+        noisy, _ = apply_noise(truth.color, rng, noise)
+        shown = scene_items(scene.history + scene.before)
+        before = renderer.render(shown, cam, depth=False, reuse=True)
+        after = renderer.render(
+            scene_items(scene.history + scene.after), cam, depth=False, reuse=True
+        )
+        images = {"manual": truth.color, "noisy": noisy, "asm": before.color, "cor": after.color}
+        n_prev, n_hist, n = len(scene.truth) - len(step.parts), len(scene.history), len(step.parts)
+        yield (
+            images,
+            {
+                "manual": _scaled_boxes(truth.masks, n_prev, n),
+                "asm": _scaled_boxes(before.masks, n_hist, n),
+                "cor": _scaled_boxes(after.masks, n_hist, n),
+            },
+        )
+
+
+def manual_step_pictures(
+    manual: Manual, rows: pd.DataFrame, config: dict, renderer, folder: Path
+) -> list[dict[str, list]]:
+    """Write the thumbnails of every step of one manual into ``folder`` (``RUN/steps``) and
+    return, per step, the boxes of its parts (:func:`step_frames`)."""
+    from benchmark.sources import manual_id
+
+    mid = manual_id(manual)
+    side = thumb_size(config["image_size"])
+    (folder / mid).mkdir(parents=True, exist_ok=True)
+    out = []
+    for k, (images, found) in enumerate(step_frames(manual, rows, config, renderer)):
+        for kind, image in images.items():
+            _save(_thumbnail(image, side), folder / step_file(mid, k, kind))
+        out.append(found)
+    return out
+
+
+def _chunk_task(
+    manuals: list[Manual], df: pd.DataFrame, config: dict, folder: Path
+) -> dict[str, list]:
+    """Draw the step pictures of some manuals in one process (one renderer)."""
+    from benchmark.sources import manual_id
+    from legoeca.render import Renderer
+
+    size = int(config["image_size"])
+    with Renderer(size, size) as renderer:
+        return {
+            manual_id(m): manual_step_pictures(
+                m, df[df["manual"] == manual_id(m)], config, renderer, folder
+            )
+            for m in manuals
+        }
+
+
+def file_sha256(path: Path) -> str:
+    """sha256 of a file's bytes (which per_part.csv the pictures were drawn from)."""
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def read_index(run: Path) -> dict | None:
+    """``RUN/steps/steps.json`` if it was drawn from the run's current per_part.csv."""
+    path = Path(run) / STEPS_DIR / INDEX
+    try:
+        index = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return None
+    if index.get("version") != INDEX_VERSION:
+        return None
+    if index.get("per_part_sha256") != file_sha256(Path(run) / "per_part.csv"):
+        return None
+    return index
+
+
+def write_step_pictures(
+    run: Path,
+    df: pd.DataFrame,
+    manuals: list[Manual],
+    config: dict,
+    workers: int = 1,
+    progress: bool = True,
+) -> dict:
+    """Draw every step's thumbnails into ``RUN/steps`` (replacing what was there) and write
+    ``steps.json`` last; return the index. ``workers`` local processes share the manuals.
+
+    The folder is built as ``steps.tmp`` and renamed, so an interrupted drawing leaves the
+    previous pictures or none, never a mix.
+    """
+    from tqdm import tqdm
+
+    from benchmark.sources import manual_id
+
+    run = Path(run)
+    final, tmp = run / STEPS_DIR, run / (STEPS_DIR + ".tmp")
+    shutil.rmtree(tmp, ignore_errors=True)
+    tmp.mkdir(parents=True)
+    wanted = set(df["manual"].astype(str))
+    todo = [m for m in manuals if manual_id(m) in wanted]
+    found: dict[str, list] = {}
+    bar = tqdm(total=len(todo), unit="manual", desc="step pictures", disable=not progress)
+    try:
+        for part in _run_chunks(todo, df, config, tmp, workers):
+            found.update(part)
+            bar.update(len(part))
+    finally:
+        bar.close()
+    index = {
+        "version": INDEX_VERSION,
+        "per_part_sha256": file_sha256(run / "per_part.csv"),
+        "image_size": int(config["image_size"]),
+        "thumb": thumb_size(config["image_size"]),
+        "files": KINDS,
+        "boxes": {m: found[m] for m in sorted(found)},
+    }
+    (tmp / INDEX).write_text(json.dumps(index, separators=(",", ":"), sort_keys=True) + "\n")
+    shutil.rmtree(final, ignore_errors=True)
+    os.replace(tmp, final)
+    return index
+
+
+def _run_chunks(
+    manuals: list[Manual], df: pd.DataFrame, config: dict, folder: Path, workers: int
+) -> Iterator[dict[str, list]]:
+    """The boxes of each manual, a chunk at a time, drawn here or on ``workers`` processes."""
+    if workers <= 1 or len(manuals) <= 1:
+        for m in manuals:
+            yield _chunk_task([m], df, config, folder)
+        return
+    from legoeca.executors import ExecutorConfig, open_executor
+
+    size = max(1, -(-len(manuals) // (4 * workers)))
+    chunks = [manuals[i : i + size] for i in range(0, len(manuals), size)]
+    with open_executor(ExecutorConfig(workers=workers)) as pool:
+        tasks = [
+            (c, df[df["manual"].isin([str(m.seed) for m in c])], config, folder) for c in chunks
+        ]
+        names = [f"step pictures of manuals {c[0].seed}..{c[-1].seed}" for c in chunks]
+        for _, part in pool.map_unordered(_chunk_task, tasks, names):
+            yield part
+
+
+def ensure_step_pictures(
+    run: Path,
+    df: pd.DataFrame,
+    manuals_of: Callable[[], list[Manual]],
+    config: dict,
+    workers: int = 1,
+    progress: bool = True,
+) -> dict:
+    """The run's step index, drawing the pictures first when they are missing or were drawn
+    from another per_part.csv (``manuals_of`` is called only then)."""
+    index = read_index(run)
+    if index is not None:
+        return index
+    return write_step_pictures(run, df, manuals_of(), config, workers, progress)

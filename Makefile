@@ -5,24 +5,31 @@ PIP    := $(PY) -m pip
 STAMP  := $(VENV)/.installed
 DEMO   ?= demo-out
 APT_PKGS := libosmesa6 libegl1 libegl-mesa0 libgl1-mesa-dri libgl1
+BROWSER  := chromium
 
 .PHONY: install system-deps test lint demo perf docker-check clean
 
 install: $(STAMP)
 
-# Mesa's offscreen GL (OSMesa and EGL on llvmpipe); skipped when already present.
+# Mesa's offscreen GL (OSMesa and EGL on llvmpipe), and Debian's chromium for the report's
+# browser test (tests/test_html_report.py); each skipped when already present.
 system-deps:
 	@if ! ldconfig -p | grep -q libOSMesa; then \
 	  echo "installing Mesa offscreen GL: $(APT_PKGS)"; \
 	  SUDO=$$( [ "$$(id -u)" = 0 ] || echo sudo ); \
 	  $$SUDO apt-get update -qq && DEBIAN_FRONTEND=noninteractive $$SUDO apt-get install -y -qq $(APT_PKGS); \
 	fi
+	@if ! command -v $(BROWSER) >/dev/null; then \
+	  echo "installing $(BROWSER) (headless, for the report's browser test)"; \
+	  SUDO=$$( [ "$$(id -u)" = 0 ] || echo sudo ); \
+	  $$SUDO apt-get update -qq && DEBIAN_FRONTEND=noninteractive $$SUDO apt-get install -y -qq $(BROWSER); \
+	fi
 
 $(STAMP): pyproject.toml Makefile | system-deps
 	test -x $(PY) || python3 -m venv $(VENV)
 	$(PIP) install -q --upgrade pip
 	$(PIP) install -q torch==2.13.0
-	$(PIP) install -q -e '.[test,torch]'
+	$(PIP) install -q -e '.[test,torch,croissant]'
 	# pyrender pins PyOpenGL==3.1.0; its real needs are in pyproject.toml.
 	$(PIP) install -q --no-deps pyrender==0.1.45
 	touch $(STAMP)

@@ -33,7 +33,7 @@ THUMB = 256  # side of a thumbnail, pixels (at most the run's image size)
 INDEX_VERSION = 1
 #: each picture of a step: its file suffix (renders are flat colour: PNG; noise: JPEG)
 KINDS: dict[str, str] = {"manual": "png", "noisy": "jpg", "asm": "png", "cor": "png"}
-JPEG_QUALITY = 80
+JPEG_QUALITY = 60  # noise does not compress: 60 keeps it visible at about 15 kB
 BOX_SCALE = 1000  # boxes are stored as (left, top, right, bottom) in 1/1000 of the image
 
 

@@ -24,7 +24,7 @@ import pandas as pd
 
 from benchmark.errors import BenchError
 from benchmark.metrics import STATUSES, confusion, read_per_part
-from benchmark.report import STATUS_LABELS, _atomic_write
+from benchmark.report import STATUS_LABELS, TABLE_COLUMNS, atomic_write
 from benchmark.steps import KINDS, STEPS_DIR, ensure_step_pictures
 
 REPORT = "report.html"
@@ -38,14 +38,6 @@ TRACK_KEYS: tuple[str, ...] = (
 )
 STEPS_PER_PAGE = 25
 _CODES = {"correct": "c", "position": "p", "rotation": "r", "both": "b"}
-_TABLE = (
-    ("Comp. Acc. %", "component_acc", 100.0),
-    ("Step Acc. %", "step_acc", 100.0),
-    ("MTC %", "mtc", 100.0),
-    ("CR %", "cr", 100.0),
-    ("MPR %", "mpr", 100.0),
-    ("CD x1e5", "cd", 1.0),
-)
 
 
 @dataclass
@@ -141,7 +133,7 @@ def report_runs(
     for run in runs:
         with_pictures(run, manuals_of, workers, progress)
     out = Path(out)
-    _atomic_write(out, build_page(runs, out))
+    atomic_write(out, build_page(runs, out))
     return out
 
 
@@ -199,7 +191,7 @@ def _number(value: object, mult: float) -> str:
 
 def table1(runs: list[Run]) -> str:
     """Table 1: the assembler row (once if every run agrees on it), then one row per run."""
-    head = "".join(f"<th>{h}</th>" for h, _, _ in _TABLE)
+    head = "".join(f"<th>{h}</th>" for h, _, _ in TABLE_COLUMNS)
     rows = []
     asm0 = runs[0].results["metrics"]["assembler"]
     for i, run in enumerate(runs):
@@ -218,7 +210,7 @@ def table1(runs: list[Run]) -> str:
 
 
 def _metric_row(name: str, m: dict, row: str, run: int) -> str:
-    cells = "".join(_number(m.get(k), mult) for _, k, mult in _TABLE)
+    cells = "".join(_number(m.get(k), mult) for _, k, mult in TABLE_COLUMNS)
     return f'<tr data-row="{row}" data-run="{run}"><th>{name}</th>{cells}</tr>'
 
 
@@ -408,16 +400,6 @@ def build_page(runs: list[Run], out: Path) -> str:
         css=_asset("report.css"),
         js=_asset("report.js"),
     )
-
-
-def write_report(runs: list[Run], out: Path | str) -> Path:
-    """Check the runs are comparable and write the page at ``out`` (atomically)."""
-    out = Path(out)
-    if not runs:
-        raise BenchError("report needs at least one run folder")
-    check_comparable(runs)
-    _atomic_write(out, build_page(runs, out))
-    return out
 
 
 _PAGE = """<!doctype html>

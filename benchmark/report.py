@@ -40,7 +40,7 @@ STATUS_LABELS: dict[str, str] = {
 }
 
 # (header, metric key, multiplier): fractions are printed as percentages, CD as given (x 1e5).
-_TABLE_COLUMNS: tuple[tuple[str, str, float], ...] = (
+TABLE_COLUMNS: tuple[tuple[str, str, float], ...] = (
     ("Comp. Acc. %", "component_acc", 100.0),
     ("Step Acc. %", "step_acc", 100.0),
     ("MTC %", "mtc", 100.0),
@@ -61,9 +61,9 @@ def format_table(metrics: dict, title: str, corrector: str = "corrector") -> str
     """
     rows = [("Assembler", metrics["assembler"]), (f"+ {corrector}", metrics["corrected"])]
     cells = [
-        [name] + [_cell(m.get(key), mult) for _, key, mult in _TABLE_COLUMNS] for name, m in rows
+        [name] + [_cell(m.get(key), mult) for _, key, mult in TABLE_COLUMNS] for name, m in rows
     ]
-    header = ["Method"] + [h for h, _, _ in _TABLE_COLUMNS]
+    header = ["Method"] + [h for h, _, _ in TABLE_COLUMNS]
     widths = [max(len(r[i]) for r in [header, *cells]) for i in range(len(header))]
 
     def line(values: list[str]) -> str:
@@ -117,7 +117,7 @@ def write_results_json(
         "metrics_version": metrics_version,
     }
     text = json.dumps(_jsonable(payload), indent=2, allow_nan=False) + "\n"
-    _atomic_write(Path(path), text)
+    atomic_write(Path(path), text)
 
 
 def _jsonable(obj: Any) -> Any:
@@ -137,7 +137,7 @@ def _jsonable(obj: Any) -> Any:
     return obj
 
 
-def _atomic_write(path: Path, text: str) -> None:
+def atomic_write(path: Path, text: str) -> None:
     """Write ``text`` to ``path`` through a temporary file in the same folder and a rename."""
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")

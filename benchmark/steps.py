@@ -12,7 +12,6 @@ Nothing here runs while the corrector does, so nothing it can reach changes.
 
 from __future__ import annotations
 
-import hashlib
 import json
 import os
 import shutil
@@ -26,6 +25,7 @@ import pandas as pd
 
 from legoeca.assembly import Placement, Pose
 from legoeca.manual import Manual
+from legoeca.shards.writer import sha256_file
 
 STEPS_DIR = "steps"
 INDEX = "steps.json"
@@ -134,7 +134,7 @@ def _save(image, path: Path) -> None:
     if path.suffix == ".jpg":
         image.save(tmp, "JPEG", quality=JPEG_QUALITY)
     else:
-        image.save(tmp, "PNG", optimize=True)
+        image.save(tmp, "PNG")  # zlib level 6: optimize=True saves 10 % for 4x the time
     os.replace(tmp, path)
 
 
@@ -219,15 +219,6 @@ def _chunk_task(
         }
 
 
-def file_sha256(path: Path) -> str:
-    """sha256 of a file's bytes (which per_part.csv the pictures were drawn from)."""
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for block in iter(lambda: fh.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
-
-
 def read_index(run: Path) -> dict | None:
     """``RUN/steps/steps.json`` if it was drawn from the run's current per_part.csv."""
     path = Path(run) / STEPS_DIR / INDEX
@@ -237,7 +228,7 @@ def read_index(run: Path) -> dict | None:
         return None
     if index.get("version") != INDEX_VERSION:
         return None
-    if index.get("per_part_sha256") != file_sha256(Path(run) / "per_part.csv"):
+    if index.get("per_part_sha256") != sha256_file(Path(run) / "per_part.csv"):
         return None
     return index
 
@@ -276,7 +267,7 @@ def write_step_pictures(
         bar.close()
     index = {
         "version": INDEX_VERSION,
-        "per_part_sha256": file_sha256(run / "per_part.csv"),
+        "per_part_sha256": sha256_file(run / "per_part.csv"),
         "image_size": int(config["image_size"]),
         "thumb": thumb_size(config["image_size"]),
         "files": KINDS,

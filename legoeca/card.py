@@ -133,24 +133,16 @@ def generate_command(config: dict) -> str | None:
     content = {k: v for k, v in config.items() if k not in RUN_ONLY}
     m = content["manual"]
     steps = f"{m['min_steps']}-{m['max_steps']}"
-    args = [
-        "legoeca",
-        "generate",
-        "--manuals",
-        str(content["manuals"]),
-        "--seed",
-        str(content["seed"]),
-        "--shard-size",
-        str(content["shard_size"]),
-        "--noise",
-        noise_text(content["noise"]),
-        "--assembler",
-        str(content["assembler"]),
-        "--image-size",
-        str(m["image_size"]),
-        "--part-crop",
-        str(content["part_crop"]),
-    ]
+    flags = {
+        "--manuals": content["manuals"],
+        "--seed": content["seed"],
+        "--shard-size": content["shard_size"],
+        "--noise": noise_text(content["noise"]),
+        "--assembler": content["assembler"],
+        "--image-size": m["image_size"],
+        "--part-crop": content["part_crop"],
+    }
+    args = ["legoeca", "generate", *(x for k, v in flags.items() for x in (k, str(v)))]
     default = ManualConfig(image_size=m["image_size"])
     manual = default
     if (m["min_steps"], m["max_steps"]) != (default.min_steps, default.max_steps):

@@ -113,11 +113,14 @@ def load_page(
     height: int = 1000,
     timeout: float = 30.0,
     chromium: str | None = None,
+    script: str | None = None,
 ) -> PageLoad:
     """Open ``path`` (a local file) in headless Chromium, wait for its load event and for
-    every image in view, and return what it logged, its facts and DOM; write a PNG
-    ``screenshot`` of the first screen if asked. Chromium is stopped by its PID before this
-    returns. RuntimeError when no Chromium is installed."""
+    every image in view, and return what it logged, its facts (``settledMs``: ms from
+    navigation to every first-screen image loaded) and DOM; then evaluate ``script`` if given
+    (its value, a string, is ``facts["script"]``) and write a PNG ``screenshot`` of the first
+    screen if asked. Chromium is stopped by its PID before this returns. RuntimeError when no
+    Chromium is installed."""
     binary = chromium or find_chromium()
     if binary is None:
         raise RuntimeError("no chromium on PATH (Debian: apt-get install chromium)")
@@ -175,6 +178,9 @@ def load_page(
         while result.facts["imagesLoaded"] < _in_view(pipe, session) and time.monotonic() < waited:
             time.sleep(0.1)  # lazy images in view load after the load event
             result.facts = _evaluate(pipe, session, _FACTS)
+        result.facts["settledMs"] = float(_evaluate(pipe, session, "String(performance.now())"))
+        if script is not None:
+            result.facts["script"] = _evaluate(pipe, session, script, raw=True)
         result.dom = _evaluate(pipe, session, "document.documentElement.outerHTML", raw=True)
         if screenshot is not None:
             shot = pipe.call("Page.captureScreenshot", {"format": "png"}, session=session)

@@ -67,6 +67,7 @@ BASE = {
     ("legoeca-bench", "train"): [
         *("scanet", "--data", "{data}", "--config", "tiny", "--out", "{tmp}/run", "--no-progress"),
     ],
+    ("legoeca-bench", "report"): ["{run}", "--no-progress"],
     ("legoeca-bench", "run"): [
         "identity",
         "--out",
@@ -138,8 +139,9 @@ def test_the_discovery_finds_the_known_options():
 
 @pytest.fixture(scope="module")
 def dataset(tmp_path_factory) -> Path:
-    """A two-manual dataset (one train, one val manual) for the commands that read one."""
-    out = tmp_path_factory.mktemp("numbers-data")
+    """A two-manual dataset (one train, one val manual) for the commands that read one, and
+    beside it (`{run}`) a benchmark run on its train manual for those that read a run."""
+    out = tmp_path_factory.mktemp("numbers") / "data"
     config = GenerateConfig(
         manuals=2,
         shard_size=2,
@@ -150,13 +152,18 @@ def dataset(tmp_path_factory) -> Path:
         part_crop=8,
     )
     run_generate(config, out, progress=False, log=lambda m: None)
+    bench = [*("run", "identity", "--data", str(out), "--split", "train"), *TINY_STEPS]
+    bench += ["--out", str(out.parent / "run"), "--points-per-part", "5", "--pictures", "0"]
+    bench += ["--assembler", ASSEMBLER, "--isolation", "in-process"]
+    result = CliRunner().invoke(bench_main, bench)
+    assert result.exit_code == 0, result.output
     return out
 
 
 def _args(cli: str, path: tuple[str, ...], tmp: Path, data: Path) -> list[str]:
     key = (cli, " ".join(path))
     assert key in BASE, f"{cli} {key[1]} has numeric options: give it tiny arguments in BASE"
-    return [*path, *(a.format(tmp=tmp, data=data) for a in BASE[key])]
+    return [*path, *(a.format(tmp=tmp, data=data, run=data.parent / "run") for a in BASE[key])]
 
 
 def assert_runs_or_one_line_error(result) -> None:

@@ -66,7 +66,7 @@ SCHEMA: tuple[tuple[str, str, str, str], ...] = (
     ("step_parts", "step_row", "sc:Integer", "row of the part's step"),
     ("step_parts", "part_id", "sc:Text", "LDraw part id"),
     ("step_parts", "kind", "sc:Text", "part kind (brick, plate, ...)"),
-    ("step_parts", "pose", "sc:Float", "true pose (x, z studs; y plates; yaw quarter turns)"),
+    ("step_parts", "pose", "sc:Float", "true pose (x, y, z, yaw): studs, plates, quarter turns"),
     ("step_parts", "color", "sc:Integer", "LDraw colour code"),
     ("examples", "manual_row", "sc:Integer", "row of the example's manual"),
     ("examples", "step_row", "sc:Integer", "row of the example's step"),
@@ -187,6 +187,21 @@ def split_counts(folder: Path, manifest: Manifest) -> dict[str, dict[str, int]]:
     return out
 
 
+def column_types(folder: Path, manifest: Manifest) -> dict[str, str]:
+    """``table/column`` -> its stored type and per-row shape, read from the first shard."""
+    first = min(manifest.shards, key=lambda e: e.index, default=None)
+    if first is None:
+        return {}
+    out = {}
+    with h5py.File(Path(folder) / first.file, "r") as f:
+        for table, column, _, _ in SCHEMA:
+            d = f[table][column]
+            kind = "str" if h5py.check_string_dtype(d.dtype) else str(d.dtype)
+            shape = d.shape[1:]
+            out[f"{table}/{column}"] = kind + (f" {shape}" if shape else "")
+    return out
+
+
 def _read_stats(folder: Path, digest: str) -> dict | None:
     """``card/stats.json`` when it was computed on this manifest's content."""
     try:
@@ -235,6 +250,7 @@ def card_facts(folder: Path | str, manifest: Manifest) -> dict:
         },
         "statuses": statuses,
         "splits": split_counts(folder, manifest),
+        "types": column_types(folder, manifest),
         "stats": _read_stats(folder, digest),
         "published": _published(folder, digest),
     }
@@ -309,9 +325,12 @@ def readme(facts: dict) -> str:
         "columns); parents point at children with `*_start` + `n_*`, children at parents with "
         "`*_row` (rows local to the shard). Images are uint8 RGB, gzip-compressed.",
         "",
-        "| table / column | meaning |",
-        "|---|---|",
-        *(f"| `{tab}/{col}` | {meaning} |" for tab, col, _, meaning in SCHEMA),
+        "| table / column | type, per-row shape | meaning |",
+        "|---|---|---|",
+        *(
+            f"| `{tab}/{col}` | {facts['types'].get(f'{tab}/{col}', '')} | {meaning} |"
+            for tab, col, _, meaning in SCHEMA
+        ),
         "",
         "## How to load it",
         "",

@@ -114,17 +114,18 @@ def load_page(
     timeout: float = 30.0,
     chromium: str | None = None,
     script: str | None = None,
+    fragment: str = "",
 ) -> PageLoad:
     """Open ``path`` (a local file) in headless Chromium, wait for its load event and for
     every image in view, and return what it logged, its facts (``settledMs``: ms from
     navigation to every first-screen image loaded) and DOM; then evaluate ``script`` if given
     (its value, a string, is ``facts["script"]``) and write a PNG ``screenshot`` of the first
-    screen if asked. Chromium is stopped by its PID before this returns. RuntimeError when no
-    Chromium is installed."""
+    screen if asked; ``fragment`` (e.g. ``"steps"``) opens the page at that anchor. Chromium is
+    stopped by its PID before this returns. RuntimeError when no Chromium is installed."""
     binary = chromium or find_chromium()
     if binary is None:
         raise RuntimeError("no chromium on PATH (Debian: apt-get install chromium)")
-    url = Path(path).resolve().as_uri()
+    url = Path(path).resolve().as_uri() + (f"#{fragment}" if fragment else "")
     profile = tempfile.mkdtemp(prefix="legoeca-chromium-")
     to_browser, from_browser = os.pipe(), os.pipe()
 

@@ -226,4 +226,5 @@ def test_report_in_headless_chromium(runs, tmp_path):
     assert facts["images"] == 4 * 3 and facts["imagesLoaded"] > 0
     assert 'id="table1"' in load.dom and 'class="step"' in load.dom
     assert load.dom.count('loading="lazy"') == 4 * 3
+    assert "http:" not in load.dom and "https:" not in load.dom  # nothing from a network
     assert shot.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and shot.stat().st_size > 20_000

@@ -98,6 +98,7 @@ def main(argv: list[str] | None = None) -> dict:
         manuals=args.manuals,
         seed=5,
         shard_size=1,
+        splits=(0.9, 0.1, 0.0),  # training is what is timed: no test split
         workers=workers,
         manual=ManualConfig(image_size=args.image_size),
     )

@@ -19,7 +19,7 @@ def _load(name: str):
 
 def test_gpu_check_runs_on_cpu_and_reports_every_number(tmp_path):
     gpu_check = _load("gpu_check")
-    args = ["--device", "cpu", "--config", "tiny", "--manuals", "2", "--steps", "3"]
+    args = ["--device", "cpu", "--config", "tiny", "--manuals", "1", "--steps", "3"]
     args += ["--image-size", "64", "--egl-frames", "2", "--workers", "1", "--loader-workers", "1"]
     report = gpu_check.main([*args, "--precision", "fp32", "--out", str(tmp_path)])
     assert json.loads((tmp_path / "gpu_check.json").read_text()) == report

@@ -666,8 +666,6 @@ def test_bench_run_scanet_end_to_end(trained, tmp_path):
     assert "scanet" in runner.invoke(bench, ["list"]).output
     args = ["run", "scanet", "--manuals", "1", "--min-steps", "2", "--max-steps", "2"]
     args += ["--image-size", "64", "--points-per-part", "20", "--pictures", "0", "--no-progress"]
-    res = runner.invoke(bench, [*args, "--out", str(tmp_path / "none")])
-    assert res.exit_code == 2 and "--checkpoint" in res.output
     out = tmp_path / "bench"
     res = runner.invoke(bench, [*args, "--checkpoint", str(trained / "best.pt"), "--out", str(out)])
     assert res.exit_code == 0, res.output
@@ -693,3 +691,33 @@ def test_bench_run_scanet_end_to_end(trained, tmp_path):
     )
     res = runner.invoke(bench, [*args, *ckpt[:2], "--threshold", "2", "--out", str(sure)])
     assert res.exit_code == 2 and "--threshold" in res.output
+
+
+def test_shipped_weights_load_and_run_end_to_end(tmp_path):
+    """No --checkpoint: the shipped weights, with their card's policy and threshold, recorded
+    in results.json."""
+    import hashlib
+
+    from benchmark.scanet import shipped
+
+    card = shipped.card()
+    path = shipped.weights_path()
+    assert hashlib.sha256(path.read_bytes()).hexdigest() == card["sha256"]
+    model, state = load_model(path, torch.device("cpu"))
+    assert "optimizer" not in state and model.config.to_dict() == card["config"]
+    assert card["policy"] in ("paper", "seat-position", "seat-check", "seats")
+    args = ["run", "scanet", "--manuals", "1", "--min-steps", "2", "--max-steps", "2"]
+    args += ["--image-size", "64", "--points-per-part", "20", "--pictures", "0", "--no-progress"]
+    out = tmp_path / "shipped"
+    res = CliRunner().invoke(bench, [*args, "--out", str(out)])
+    assert res.exit_code == 0, res.output
+    options = json.loads((out / "results.json").read_text())["config"]["corrector_options"]
+    assert options["weights"] == f"shipped:{shipped.DEFAULT}"
+    assert options["weights_sha256"] == card["sha256"]
+    assert options["policy"] == card["policy"]
+    assert options.get("threshold") == card["threshold"]
+    # a policy given on the command line wins over the card's
+    res = CliRunner().invoke(bench, [*args, "--policy", "paper", "--out", str(tmp_path / "p")])
+    assert res.exit_code == 0, res.output
+    chosen = json.loads((tmp_path / "p" / "results.json").read_text())["config"]
+    assert chosen["corrector_options"]["policy"] == "paper"

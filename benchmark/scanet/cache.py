@@ -112,12 +112,15 @@ def prepare_cache(
         and (folder / name).is_file()
         and sha256_file(folder / name) == e["sha256"]
     }
-    stale = sorted(set(index["shards"]) - set(kept))
+    stale = sorted(n for n in index["shards"] if n in wanted and n not in kept)
+    gone = sorted(n for n in index["shards"] if n not in wanted)
     if stale and log:
         log(f"{folder}: remaking {len(stale)} cache files whose shard changed or is damaged")
+    if gone and log:
+        log(f"{folder}: dropping {len(gone)} cache files of shards the dataset no longer has")
     folder.mkdir(parents=True, exist_ok=True)
-    for tmp in folder.glob("*" + TEMP_SUFFIX):
-        tmp.unlink()
+    for path in [*folder.glob("*" + TEMP_SUFFIX), *(folder / n for n in gone)]:
+        path.unlink(missing_ok=True)
     index = {**index, "dataset": {"folder": str(data), "manifest_sha256": manifest_sha}}
     index["shards"] = dict(sorted(kept.items()))
     _write_index(folder, index)

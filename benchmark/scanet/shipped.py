@@ -45,3 +45,38 @@ def resolve_options(options: dict) -> dict:
     if info.get("threshold") is not None:
         options.setdefault("threshold", info["threshold"])
     return options
+
+
+def ship(checkpoint: Path, tune_json: Path, name: str, card_fields: dict) -> Path:
+    """Write shipped weights `name` from a training run: the checkpoint without its optimiser
+    state (weights, config, history, dataset, versions), and its card: `card_fields` (data
+    command, seeds, training time, …) with the policy and threshold of the val sweep
+    (`legoeca-bench tune`) and the val curves of the run."""
+    import torch
+
+    from .checkpoint import load_checkpoint, save_checkpoint
+
+    state = load_checkpoint(checkpoint)
+    state.pop("optimizer", None)
+    sweep = json.loads(Path(tune_json).read_text())
+    WEIGHTS_DIR.mkdir(parents=True, exist_ok=True)
+    out = WEIGHTS_DIR / f"{name}.pt"
+    save_checkpoint(out, state)
+    torch.load(out, weights_only=True)  # loads as the corrector will
+    info = {
+        "name": name,
+        **card_fields,
+        "config": state["config"],
+        "epoch": state["epoch"] + 1,
+        "dataset": state["dataset"],
+        "versions": state["versions"],
+        "val_curves": state["history"],
+        "val_sweep": sweep["rows"],
+        "policy": sweep["best"]["policy"],
+        "threshold": sweep["best"]["threshold"],
+        "val_acc": sweep["best"]["val_acc"],
+        "val_assembler_acc": sweep["assembler_acc"],
+        "sha256": hashlib.sha256(out.read_bytes()).hexdigest(),
+    }
+    (WEIGHTS_DIR / f"{name}.json").write_text(json.dumps(info, indent=1) + "\n")
+    return out

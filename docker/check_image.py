@@ -29,8 +29,9 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 DOCKERFILE = ROOT / "docker" / "Dockerfile"
 LOCK = ROOT / "docker" / "requirements.txt"
-# what the image installs: the package with the dask extra, CPU torch, pyrender without its pins
-ROOTS = ("legoeca[dask]", "torch", "pyrender")
+# what the image installs: the package with the slurm extra (Dask, dask-jobqueue), CPU torch,
+# and pyrender without its pins
+ROOTS = ("legoeca[slurm]", "torch", "pyrender")
 
 
 def instructions() -> list[tuple[str, str]]:

@@ -8,6 +8,7 @@ import sys
 import click
 
 from .errors import UserError
+from .executors import EXECUTORS
 
 # Shared ranges of the numeric options of both CLIs: refused while click parses, before work.
 MAX_SEED = 2**63 - 1  # seeds are stored as int64 wherever they are written
@@ -30,10 +31,11 @@ def executor_options(what: str):
         )(fn)
         return click.option(
             "--executor",
-            type=click.Choice(["local", "dask", "dask-local"]),
+            type=click.Choice(list(EXECUTORS)),
             default="local",
             show_default=True,
-            help=f"Where {what} run: local processes, a Dask cluster, or a Dask LocalCluster.",
+            help=f"Where {what} run: local processes, a Dask cluster, a Dask LocalCluster, or "
+            "--workers Dask workers submitted as SLURM jobs (docs/CLUSTER.md).",
         )(fn)
 
     return decorate

@@ -8,18 +8,21 @@ arrive. Kinds (docs/CLUSTER.md):
 - ``local``: loky worker processes on this machine (the default); a failure stops the run.
 - ``dask``: an existing Dask cluster, ``--scheduler tcp://HOST:PORT`` (or a scheduler file).
 - ``dask-local``: a Dask ``LocalCluster`` of ``--workers`` single-threaded processes.
+- ``slurm``: ``--workers`` Dask worker processes in SLURM jobs (dask-jobqueue, legoeca.slurm).
 
 On Dask, at most as many tasks as the cluster has worker threads are in flight at once, and each
 finished task lets the next one in: a free worker takes the next task, as with loky, rather than
 the scheduler dealing every task out at the start (shards differ in length, so dealing them out
-leaves one worker idle at the end). A task that raises is resubmitted up to ``retries`` times; a
-task whose worker process dies is rescheduled by the scheduler itself (its ``allowed-failures``
-setting, which ``dask-local`` sets to ``retries``). Past that the run stops with `TaskFailed`,
+leaves one worker idle at the end). A task that raises is resubmitted up to ``retries`` times. A
+task whose worker process dies is, on a scheduler of this process (``dask-local``, ``slurm``),
+resubmitted up to ``retries`` times as well, with a log line naming it; an external scheduler
+reschedules it itself (its ``allowed-failures``). Past that the run stops with `TaskFailed`,
 naming the task and the worker's error. Exceptions of the types the caller calls final (a
 deterministic failure, a user mistake) stop the run at once, re-raised as they are.
 
-Dask is an optional extra (``pip install legoeca[dask]``): it is imported only here, only for
-the Dask kinds, and its absence is a one-line `UserError` naming the extra.
+Dask is an optional extra (``pip install legoeca[dask]``; ``legoeca[slurm]`` adds dask-jobqueue):
+it is imported only here, only for the Dask kinds, and its absence is a one-line `UserError`
+naming the extra.
 """
 
 from __future__ import annotations
@@ -39,7 +42,7 @@ from typing import Any
 
 from .errors import UserError
 
-EXECUTORS = ("local", "dask", "dask-local")
+EXECUTORS = ("local", "dask", "dask-local", "slurm")
 DEFAULT_RETRIES = 2
 # how long a run waits for the first worker of an existing cluster before it gives up
 WORKER_WAIT_S = 60.0
@@ -139,18 +142,37 @@ def _numbered(i: int, fn: Callable[..., Any], args: tuple) -> tuple[int, Any]:
 
 # ---------------------------------------------------------------------- Dask
 class DaskExecutor:
-    """Tasks on a Dask cluster (client-side retries, unordered results, a distributed queue)."""
+    """Tasks on a Dask cluster (client-side retries, unordered results, a distributed queue).
 
-    def __init__(self, config: ExecutorConfig, client: Any) -> None:
+    `owned`: the scheduler is this process's (allowed-failures 0), so a task whose worker died
+    comes back here and is retried like one that raised. `expected`: the worker threads the
+    cluster will have (SLURM jobs may still be queued). `job_of`: a worker's SLURM job, by name.
+    """
+
+    def __init__(
+        self,
+        config: ExecutorConfig,
+        client: Any,
+        owned: bool = False,
+        expected: int = 0,
+        job_of: Callable[[Any], str | None] | None = None,
+    ) -> None:
         self.config = config
         self.client = client
+        self.owned, self.expected, self.job_of = owned, expected, job_of
         threads = sum(w.get("nthreads", 1) for w in client.scheduler_info()["workers"].values())
-        self.workers = max(1, threads)
+        self.workers = max(1, expected or threads)
 
     def _slots(self) -> int:
         """How many tasks may be in flight: the cluster's worker threads now (workers may
-        join or leave while a run goes on), at least 1."""
-        return max(1, sum(self.client.nthreads().values()))
+        join or leave while a run goes on), or the threads it is expected to have, at least 1."""
+        return max(1, self.expected, sum(self.client.nthreads().values()))
+
+    def _died(self, error: Any) -> str:
+        """What to say of a worker that died under a task (KilledWorker)."""
+        worker = error.last_worker
+        job = self.job_of(worker.name) if self.job_of is not None else None
+        return f"its worker {worker.address}" + (f" (SLURM job {job})" if job else "") + " died"
 
     @contextlib.contextmanager
     def queue(self) -> Iterator[Any]:
@@ -200,12 +222,17 @@ class DaskExecutor:
                     continue
                 error = future.exception()
                 future.release()
-                if isinstance(error, distributed.KilledWorker):
+                if isinstance(error, distributed.KilledWorker) and not self.owned:
                     # the scheduler already rescheduled it (allowed-failures) as workers died
                     raise TaskFailed(names[i], f"its worker died on every try: {error}")
                 if isinstance(error, WorkerError) and isinstance(error.error, final):
                     raise error.error
-                cause = str(error) if isinstance(error, WorkerError) else f"with {error!r}"
+                if isinstance(error, distributed.KilledWorker):
+                    cause = f"because {self._died(error)}"
+                elif isinstance(error, WorkerError):
+                    cause = str(error)
+                else:
+                    cause = f"with {error!r}"
                 if attempts[i] > self.config.retries:
                     raise TaskFailed(names[i], f"{attempts[i]} attempts, the last {cause}")
                 if log is not None:
@@ -252,6 +279,8 @@ def _on_worker(fn: Callable[..., Any], *args: Any) -> Any:
             address = get_worker().address
         except ValueError:
             address = "?"
+        if os.environ.get("SLURM_JOB_ID"):
+            address += f" (SLURM job {os.environ['SLURM_JOB_ID']})"
         raise WorkerError(address, exc) from exc
 
 
@@ -297,10 +326,23 @@ def open_executor(config: ExecutorConfig) -> Iterator[LocalExecutor | DaskExecut
             client.close()
         return
     settings = {
-        "distributed.scheduler.allowed-failures": config.retries,
+        # a task whose worker died comes back to map_unordered, which retries and logs it
+        "distributed.scheduler.allowed-failures": 0,
         # the workers' sampling profiler (every 10 ms) cost 16 % of a run (docs/CLUSTER.md)
         "distributed.worker.profile.enabled": False,
     }
+    if config.kind == "slurm":
+        from .slurm import slurm_cluster
+
+        with (
+            dask.config.set(settings),
+            slurm_cluster(config.workers) as (cluster, jobs),
+            distributed.Client(cluster) as client,
+        ):
+            yield DaskExecutor(
+                config, client, owned=True, expected=config.workers, job_of=jobs.job_of
+            )
+        return
     with (
         dask.config.set(settings),
         distributed.LocalCluster(
@@ -313,4 +355,4 @@ def open_executor(config: ExecutorConfig) -> Iterator[LocalExecutor | DaskExecut
         ) as cluster,
         distributed.Client(cluster) as client,
     ):
-        yield DaskExecutor(config, client)
+        yield DaskExecutor(config, client, owned=True)

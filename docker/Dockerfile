@@ -11,8 +11,10 @@ FROM ${BASE}
 
 # Mesa's offscreen GL: OSMesa (the CPU default) and EGL (GPU nodes, or software). A base that
 # already has them (the mmdebstrap one) skips apt-get, and so the network.
-ARG MESA_PACKAGES="libosmesa6=22.3.6-1+deb12u2 libegl1=1.6.0-1 libegl-mesa0=22.3.6-1+deb12u2 libgl1-mesa-dri=22.3.6-1+deb12u2 libgl1=1.6.0-1"
-# hadolint ignore=SC2086
+ARG MESA_PACKAGES="libosmesa6=22.3.6-1+deb12u2 libegl1=1.6.0-1 libegl-mesa0=22.3.6-1+deb12u2 libgl1-mesa-dri=22.3.6-1+deb12u2 libgl1=1.6.0-1 libglu1-mesa=9.0.2-1.1"
+SHELL ["/bin/bash", "-o", "pipefail", "-c"]
+# the pins are in MESA_PACKAGES, which hadolint cannot read (check_image.py lint checks them)
+# hadolint ignore=DL3008,SC2086
 RUN names=$(for p in ${MESA_PACKAGES}; do printf '%s ' "${p%%=*}"; done); \
     have=$(dpkg-query -W -f '${Package}=${Version}\n' $names 2>/dev/null | sort | xargs); \
     if [ "$have" = "$(printf '%s\n' ${MESA_PACKAGES} | sort | xargs)" ]; then \

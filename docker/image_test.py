@@ -69,6 +69,20 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
+def workers_of(address: str) -> str:
+    """Wait for the 2 worker processes at the scheduler; say where they run (the image's
+    interpreter, not this machine's)."""
+    from distributed import Client
+
+    with Client(address, timeout=30) as client:
+        client.wait_for_workers(2, timeout=120)
+        found = client.run(lambda: f"{sys.executable} (Python {sys.version.split()[0]})")
+    places = sorted(set(found.values()))
+    if len(places) != 1 or not places[0].startswith("/opt/venv/bin/python"):
+        raise SystemExit(f"the workers at {address} are not the image's: {places}")
+    return f"{len(found)} processes, {places[0]}"
+
+
 def stage(name: str, t0: float) -> float:
     t = time.perf_counter()
     print(f"[{t - t0:7.1f} s] {name}", flush=True)
@@ -114,7 +128,8 @@ def main() -> None:
             worker += ["--memory-limit", "0", "--no-dashboard"]
             mount = ["--network=host", "-v", f"{tmp}:{tmp}"]
             with container(*mount, IMAGE, *worker) as cid:
-                t = stage(f"scheduler on the host at {address}, worker container started", t)
+                where = workers_of(address)
+                t = stage(f"the container's workers joined the host's scheduler: {where}", t)
                 dask_out = tmp_path / "dask"
                 dask_out.mkdir()
                 os.chown(dask_out, UID, UID)
@@ -126,7 +141,6 @@ def main() -> None:
                     raise SystemExit(f"generate through the container failed: {done.stderr}")
                 print(done.stdout.strip())
                 t = stage("generate --executor dask through the container's worker", t)
-                workers = engine("logs", cid, check=False)
             local_out = tmp_path / "local"
             done = subprocess.run(
                 [BIN / "legoeca", "generate", *RUN, "--out", local_out],
@@ -139,10 +153,6 @@ def main() -> None:
         finally:
             scheduler.terminate()
             scheduler.wait(timeout=30)
-        joined = [line for line in workers.splitlines() if "Registered to" in line]
-        print(f"worker log: {len(joined)} worker processes registered to {address}")
-        if len(joined) < 1:
-            raise SystemExit("no worker of the container registered with the host's scheduler")
         names = same_dataset(dask_out, local_out)
         stage(f"byte-identical: {', '.join(names)}", t)
     print(f"image-test: passed in {time.perf_counter() - t0:.1f} s")

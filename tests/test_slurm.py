@@ -237,7 +237,9 @@ def test_benchmark_on_slurm_equals_the_local_benchmark(cluster, tmp_path):
 
     runner = CliRunner()
     local, slurm = tmp_path / "local", tmp_path / "slurm"
-    r = runner.invoke(main, ["run", "random", "--out", str(local), *BENCH])
+    # results do not depend on the worker count: here, in this process against 2 SLURM jobs
+    one = [*BENCH[: BENCH.index("--workers")], "--workers", "1"]
+    r = runner.invoke(main, ["run", "random", "--out", str(local), *one])
     assert r.exit_code == 0, r.output
     r = runner.invoke(main, ["run", "random", "--out", str(slurm), *BENCH, "--executor", "slurm"])
     assert r.exit_code == 0, r.output

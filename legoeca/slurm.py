@@ -48,7 +48,10 @@ def require_jobqueue() -> Any:
 
 def cluster_options(dask_config: Any) -> dict[str, Any]:
     """SLURMCluster's keyword arguments: dask-jobqueue's config, our defaults where it is unset."""
-    get = dask_config.get
+
+    def get(key: str) -> Any:
+        return dask_config.get(key, None)
+
     return {
         "cores": get("jobqueue.slurm.cores") or DEFAULT_CORES,
         "processes": get("jobqueue.slurm.processes") or 1,

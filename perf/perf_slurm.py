@@ -1,15 +1,17 @@
 """SLURM's cost on this machine (for `make perf`, not a test): a loopback single-node SLURM
-started by scripts/cluster-up.sh (its start-up timed), then the same N manuals at the paper's
-defaults made three ways:
+started by scripts/cluster-up.sh (its start-up timed), the start-up of `--executor slurm` alone
+(submit 2 worker jobs, wait until both workers joined, close), then the same N manuals at the
+paper's defaults made three ways, interleaved over PERF_ROUNDS rounds:
 
 - `local`: loky, 2 workers;
 - `slurm`: `--executor slurm`, 2 worker jobs (dask-jobqueue), started inside the timed run;
 - `array`: `sbatch --array=0-1 --wait` of `legoeca generate --shard-index I --shard-count 2`
   (1 worker each), then `legoeca merge`.
 
-All three must give the same shards. Prints each wall time, its ratio to `local` and the wall
-time per shard; the cluster is stopped by scripts/cluster-down.sh at the end, whatever happens.
-PERF_MANUALS (default 8), PERF_SHARD (manuals per shard, default 2).
+All three must give the same shards. Prints each wall time, the best one's ratio to `local` and
+the wall time per shard; the cluster is stopped by scripts/cluster-down.sh at the end, whatever
+happens. PERF_MANUALS (default 4), PERF_SHARD (manuals per shard, default 1), PERF_ROUNDS
+(default 2).
 """
 
 from __future__ import annotations
@@ -28,8 +30,9 @@ from legoeca.generate import GenerateConfig, run_generate
 from legoeca.shards.merge import merge_parts
 
 ROOT = Path(__file__).resolve().parent.parent
-N = int(os.environ.get("PERF_MANUALS", 8))
-SHARD = int(os.environ.get("PERF_SHARD", 2))
+N = int(os.environ.get("PERF_MANUALS", 4))
+SHARD = int(os.environ.get("PERF_SHARD", 1))
+ROUNDS = int(os.environ.get("PERF_ROUNDS", 2))
 WORKERS = 2
 
 
@@ -56,6 +59,17 @@ def run_local(out: Path) -> None:
 def run_slurm(out: Path) -> None:
     pool = ExecutorConfig("slurm", workers=WORKERS)
     run_generate(config(), out, progress=False, log=quiet, executor=pool)
+
+
+def slurm_startup() -> tuple[float, float]:
+    """Seconds to submit the worker jobs until both workers joined; seconds to close."""
+    from legoeca.executors import open_executor
+
+    t0 = time.perf_counter()
+    with open_executor(ExecutorConfig("slurm", workers=WORKERS)) as pool:
+        pool.client.wait_for_workers(WORKERS, timeout=120)
+        t1 = time.perf_counter()
+    return t1 - t0, time.perf_counter() - t1
 
 
 def run_array(out: Path) -> None:
@@ -97,27 +111,41 @@ def main() -> None:
             "jobqueue.slurm.scheduler-options": {"host": "127.0.0.1"},
             "jobqueue.slurm.log-directory": str(state / "jobs"),
         }
+        variants = {"local": run_local, "slurm": run_slurm, "array": run_array}
+        names = list(variants)
+        times: dict[str, list[float]] = {k: [] for k in variants}
         try:
-            times: dict[str, float] = {}
             reference = None
             with dask.config.set(settings):
-                for name, run in (("local", run_local), ("slurm", run_slurm), ("array", run_array)):
-                    out = Path(tmp) / name
-                    t = time.perf_counter()
-                    run(out)
-                    times[name] = time.perf_counter() - t
-                    got = digests(out)
-                    reference = reference or got
-                    if got != reference:
-                        raise SystemExit(f"{name} made other shards than local")
-                    print(f"{name:<6} {times[name]:7.1f} s", flush=True)
+                for _ in range(3):
+                    up, close = slurm_startup()
+                    print(
+                        f"--executor slurm: 2 workers joined {up:.1f} s after the start, "
+                        f"closed in {close:.1f} s",
+                        flush=True,
+                    )
+                for r in range(ROUNDS):
+                    for name in names[r % len(names) :] + names[: r % len(names)]:
+                        out = Path(tmp) / f"{name}-{r}"
+                        t = time.perf_counter()
+                        variants[name](out)
+                        times[name].append(time.perf_counter() - t)
+                        got = digests(out)
+                        reference = reference or got
+                        if got != reference:
+                            raise SystemExit(f"{name} made other shards than the first variant")
+                        print(f"round {r}: {name:<6} {times[name][-1]:7.1f} s", flush=True)
         finally:
             subprocess.run([ROOT / "scripts" / "cluster-down.sh"], env=env, check=False)
     shards = len(reference)
-    print(f"{N} manuals in {shards} shards of {SHARD}, {WORKERS} workers; identical shards: yes")
-    for name, t in times.items():
+    best = {k: min(v) for k, v in times.items()}
+    print(
+        f"{N} manuals in {shards} shards of {SHARD}, {WORKERS} workers, best of {ROUNDS}; "
+        "identical shards: yes"
+    )
+    for name, t in best.items():
         print(
-            f"{name:<6} {t:7.1f} s  {t / times['local']:.3f}x local  "
+            f"{name:<6} {t:7.1f} s  {t / best['local']:.3f}x local  "
             f"{t / shards:5.1f} s wall per shard ({t * WORKERS / shards:5.1f} worker-s per shard)"
         )
 

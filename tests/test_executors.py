@@ -299,3 +299,52 @@ def test_restore_malloc_thresholds_only_acts_when_the_variable_is_set(monkeypatc
     assert executors.restore_malloc_thresholds() is False
     monkeypatch.setenv("MALLOC_TRIM_THRESHOLD_", "65536")
     assert executors.restore_malloc_thresholds() is sys.platform.startswith("linux")
+
+
+def test_dask_local_retries_a_task_whose_worker_died_and_names_it(reference, tmp_path, monkeypatch):
+    """dask-local's scheduler is this process's: a worker death comes back to the client,
+    which logs it naming the shard and resubmits it."""
+    out = tmp_path / "out"
+    plant(out, "die", 1)
+    monkeypatch.setattr(generate, "make_shard", die_once)
+    logs: list[str] = []
+    pool = ExecutorConfig("dask-local", workers=2)
+    run_generate(tiny(manuals=2), out, progress=False, log=logs.append, executor=pool)
+    retried = [m for m in logs if "retrying" in m]
+    assert len(retried) == 1 and retried[0].startswith("shard 1 (shard-00001.h5): attempt 1")
+    assert "because its worker tcp://" in retried[0] and "died" in retried[0]
+    same_bytes(out, reference)
+
+
+def test_slurm_settings_come_from_dask_jobqueue_config_with_our_defaults(monkeypatch):
+    import dask
+
+    from legoeca import slurm
+
+    opts = slurm.cluster_options(dask.config)
+    assert (opts["cores"], opts["processes"], opts["memory"]) == (1, 1, slurm.DEFAULT_MEMORY)
+    assert opts["scheduler_options"] == {"dashboard_address": None}
+    assert opts["job_script_prologue"] == slurm.PROLOGUE
+    settings = {
+        "jobqueue.slurm.memory": "16GB",
+        "jobqueue.slurm.scheduler-options": {"host": "127.0.0.1"},
+        "jobqueue.slurm.job-script-prologue": ["module load mesa"],
+    }
+    with dask.config.set(settings):
+        opts = slurm.cluster_options(dask.config)
+    assert opts["memory"] == "16GB"
+    assert opts["scheduler_options"] == {"dashboard_address": None, "host": "127.0.0.1"}
+    assert opts["job_script_prologue"] == ["module load mesa", *slurm.PROLOGUE]
+
+
+def test_slurm_without_its_extra_or_sbatch_is_one_line(monkeypatch):
+    from legoeca import slurm
+
+    monkeypatch.setitem(sys.modules, "dask_jobqueue", None)
+    with pytest.raises(UserError, match=r"needs the 'slurm' extra: pip install 'legoeca\[slurm\]'"):
+        slurm.require_jobqueue()
+    monkeypatch.undo()
+    pytest.importorskip("dask_jobqueue")
+    monkeypatch.setenv("PATH", "/nonexistent")
+    with pytest.raises(UserError, match="sbatch is not on PATH"):
+        slurm.require_jobqueue()

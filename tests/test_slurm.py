@@ -83,11 +83,21 @@ def cluster(tmp_path_factory):
             ):
                 yield state
     finally:
+        pids = [int(p.read_text()) for p in (state / "pids").glob("*.pid")]
         down = subprocess.run(
             [ROOT / "scripts" / "cluster-down.sh"], env=env, capture_output=True, text=True
         )
         assert down.returncode == 0, down.stderr
         assert not (state / "pids").exists()
+        assert not [p for p in pids if running(p)], "cluster-down left a daemon running"
+
+
+def running(pid: int) -> bool:
+    """True if `pid` is a live process (a zombie is not)."""
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
+    except (FileNotFoundError, IndexError):
+        return False
 
 
 @pytest.fixture(scope="module")

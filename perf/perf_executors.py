@@ -36,8 +36,8 @@ def quiet(_: str) -> None:
     pass
 
 
-def config() -> GenerateConfig:
-    return GenerateConfig(manuals=N, seed=0, shard_size=SHARD, workers=WORKERS)
+def config(manuals: int = N, shard_size: int = SHARD) -> GenerateConfig:
+    return GenerateConfig(manuals=manuals, seed=0, shard_size=shard_size, workers=WORKERS)
 
 
 def digests(folder: Path) -> dict[str, str]:
@@ -45,10 +45,10 @@ def digests(folder: Path) -> dict[str, str]:
     return {s["file"]: s["sha256"] for s in m["shards"]}
 
 
-def run_local(out: Path) -> None:
+def run_local(out: Path, cfg: GenerateConfig | None = None) -> None:
     from joblib.externals.loky import get_reusable_executor
 
-    run_generate(config(), out, progress=False, log=quiet)
+    run_generate(cfg or config(), out, progress=False, log=quiet)
     get_reusable_executor().shutdown(wait=True)
 
 
@@ -74,26 +74,33 @@ def run_array(out: Path) -> None:
     merge_parts(out, parts)
 
 
+def interleaved(variants: dict, rounds: int, tmp: Path) -> dict[str, list[float]]:
+    """Each variant's wall times over `rounds` rounds, the order rotated every round; every
+    variant must make the same shards."""
+    times: dict[str, list[float]] = {k: [] for k in variants}
+    names = list(variants)
+    reference = None
+    for r in range(rounds):
+        for name in names[r % len(names) :] + names[: r % len(names)]:
+            out = tmp / f"{name}-{r}"
+            t0 = time.perf_counter()
+            variants[name](out)
+            times[name].append(time.perf_counter() - t0)
+            got = digests(out)
+            reference = reference or got
+            if got != reference:
+                raise SystemExit(f"{name} made other shards than the first variant")
+            print(f"round {r}: {name:<10} {times[name][-1]:7.1f} s", flush=True)
+    return times
+
+
 def main() -> None:
     from legoeca.render import select_backend
 
     select_backend(None)  # probe once; every variant and its workers inherit the choice
     variants = {"local": run_local, "dask-local": run_dask, "array": run_array}
-    times: dict[str, list[float]] = {k: [] for k in variants}
-    names = list(variants)
     with tempfile.TemporaryDirectory() as tmp:
-        reference = None
-        for r in range(ROUNDS):
-            for name in names[r % len(names) :] + names[: r % len(names)]:
-                out = Path(tmp) / f"{name}-{r}"
-                t0 = time.perf_counter()
-                variants[name](out)
-                times[name].append(time.perf_counter() - t0)
-                got = digests(out)
-                reference = reference or got
-                if got != reference:
-                    raise SystemExit(f"{name} made other shards than the first variant")
-                print(f"round {r}: {name:<10} {times[name][-1]:7.1f} s", flush=True)
+        times = interleaved(variants, ROUNDS, Path(tmp))
     best = {k: min(v) for k, v in times.items()}
     print(
         f"{N} manuals (shard size {SHARD}), {WORKERS} workers, best of {ROUNDS}: "

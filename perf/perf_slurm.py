@@ -16,7 +16,6 @@ happens. PERF_MANUALS (default 4), PERF_SHARD (manuals per shard, default 1), PE
 
 from __future__ import annotations
 
-import json
 import os
 import shlex
 import subprocess
@@ -24,6 +23,9 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+
+import perf_executors
+from perf_executors import WORKERS, quiet
 
 from legoeca.executors import ExecutorConfig
 from legoeca.generate import GenerateConfig, run_generate
@@ -33,27 +35,14 @@ ROOT = Path(__file__).resolve().parent.parent
 N = int(os.environ.get("PERF_MANUALS", 4))
 SHARD = int(os.environ.get("PERF_SHARD", 1))
 ROUNDS = int(os.environ.get("PERF_ROUNDS", 2))
-WORKERS = 2
-
-
-def quiet(_: str) -> None:
-    pass
 
 
 def config() -> GenerateConfig:
-    return GenerateConfig(manuals=N, seed=0, shard_size=SHARD, workers=WORKERS)
-
-
-def digests(folder: Path) -> dict[str, str]:
-    m = json.loads((folder / "manifest.json").read_text())
-    return {s["file"]: s["sha256"] for s in m["shards"]}
+    return perf_executors.config(N, SHARD)
 
 
 def run_local(out: Path) -> None:
-    from joblib.externals.loky import get_reusable_executor
-
-    run_generate(config(), out, progress=False, log=quiet)
-    get_reusable_executor().shutdown(wait=True)
+    perf_executors.run_local(out, config())
 
 
 def run_slurm(out: Path) -> None:
@@ -112,10 +101,7 @@ def main() -> None:
             "jobqueue.slurm.log-directory": str(state / "jobs"),
         }
         variants = {"local": run_local, "slurm": run_slurm, "array": run_array}
-        names = list(variants)
-        times: dict[str, list[float]] = {k: [] for k in variants}
         try:
-            reference = None
             with dask.config.set(settings):
                 for _ in range(3):
                     up, close = slurm_startup()
@@ -124,20 +110,10 @@ def main() -> None:
                         f"closed in {close:.1f} s",
                         flush=True,
                     )
-                for r in range(ROUNDS):
-                    for name in names[r % len(names) :] + names[: r % len(names)]:
-                        out = Path(tmp) / f"{name}-{r}"
-                        t = time.perf_counter()
-                        variants[name](out)
-                        times[name].append(time.perf_counter() - t)
-                        got = digests(out)
-                        reference = reference or got
-                        if got != reference:
-                            raise SystemExit(f"{name} made other shards than the first variant")
-                        print(f"round {r}: {name:<6} {times[name][-1]:7.1f} s", flush=True)
+                times = perf_executors.interleaved(variants, ROUNDS, Path(tmp))
         finally:
             subprocess.run([ROOT / "scripts" / "cluster-down.sh"], env=env, check=False)
-    shards = len(reference)
+    shards = N // SHARD + (N % SHARD > 0)
     best = {k: min(v) for k, v in times.items()}
     print(
         f"{N} manuals in {shards} shards of {SHARD}, {WORKERS} workers, best of {ROUNDS}; "

@@ -223,12 +223,19 @@ def test_benchmark_on_a_cluster_equals_the_local_benchmark(scheduler, tmp_path):
         + ["--scheduler", scheduler],
     )
     assert r.exit_code == 0, r.output
+    same_results(local, dask)
+
+
+def same_results(a: Path, b: Path) -> None:
+    """Two benchmark output folders hold the same results: results.json and per_part.csv byte
+    for byte, per_manual.csv but for the one column that measures the run."""
     for name in ("results.json", "per_part.csv"):
-        assert (local / name).read_bytes() == (dask / name).read_bytes(), name
-    timing = ["cpu_seconds"]  # the one column that measures the run, not its result
-    a = pd.read_csv(local / "per_manual.csv").drop(columns=timing)
-    b = pd.read_csv(dask / "per_manual.csv").drop(columns=timing)
-    pd.testing.assert_frame_equal(a, b)
+        assert (a / name).read_bytes() == (b / name).read_bytes(), name
+    timing = ["cpu_seconds"]
+    pd.testing.assert_frame_equal(
+        pd.read_csv(a / "per_manual.csv").drop(columns=timing),
+        pd.read_csv(b / "per_manual.csv").drop(columns=timing),
+    )
 
 
 # ---------------------------------------------------------------------- options, extras

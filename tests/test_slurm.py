@@ -17,10 +17,9 @@ import sys
 import time
 from pathlib import Path
 
-import pandas as pd
 import pytest
 from click.testing import CliRunner
-from test_executors import BENCH, fail_once, same_bytes
+from test_executors import BENCH, fail_once, same_bytes, same_results
 from test_executors import plant as plant_failure
 from test_generate import digests, tiny
 from test_merge import MANUALS, cli_args
@@ -253,9 +252,4 @@ def test_benchmark_on_slurm_equals_the_local_benchmark(cluster, tmp_path):
     assert r.exit_code == 0, r.output
     r = runner.invoke(main, ["run", "random", "--out", str(slurm), *BENCH, "--executor", "slurm"])
     assert r.exit_code == 0, r.output
-    for name in ("results.json", "per_part.csv"):
-        assert (local / name).read_bytes() == (slurm / name).read_bytes(), name
-    timing = ["cpu_seconds"]  # the one column that measures the run, not its result
-    a = pd.read_csv(local / "per_manual.csv").drop(columns=timing)
-    b = pd.read_csv(slurm / "per_manual.csv").drop(columns=timing)
-    pd.testing.assert_frame_equal(a, b)
+    same_results(local, slurm)

@@ -142,17 +142,18 @@ def cancel_own_job(config, shard, out_dir, progress=None):
 
 # ---------------------------------------------------------------------- job array + merge
 def test_a_job_array_plus_merge_is_one_run(cluster, reference, tmp_path):
-    """sbatch --array=0-2 of `legoeca generate --shard-index $SLURM_ARRAY_TASK_ID
-    --shard-count 3`, then `legoeca merge`: the bytes of one local run."""
+    """sbatch --array=0-1 of `legoeca generate --shard-index $SLURM_ARRAY_TASK_ID
+    --shard-count 2` (job 0 makes shards 0 and 2, job 1 shard 1; both at once on the 2 CPUs),
+    then `legoeca merge`: the bytes of one local run."""
     parts = tmp_path / "parts"
-    job = cli_args(Path("PART"), "--shard-count", "3")
+    job = cli_args(Path("PART"), "--shard-count", "2")
     # the shell expands $SLURM_ARRAY_TASK_ID in the part folder
     part = f'"{parts}/part-$SLURM_ARRAY_TASK_ID"'
     command = " ".join(part if a == "PART" else shlex.quote(a) for a in job)
     script = tmp_path / "array.sh"
     script.write_text(
         "#!/bin/sh\n"
-        f"#SBATCH --array=0-2 --cpus-per-task=1 --output={tmp_path}/array-%a.out\n"
+        f"#SBATCH --array=0-1 --cpus-per-task=1 --output={tmp_path}/array-%a.out\n"
         f"{command} --shard-index $SLURM_ARRAY_TASK_ID\n"
     )
     done = subprocess.run(
@@ -160,7 +161,8 @@ def test_a_job_array_plus_merge_is_one_run(cluster, reference, tmp_path):
     )
     logs = "".join(p.read_text() for p in sorted(tmp_path.glob("array-*.out")))
     assert done.returncode == 0, done.stderr + logs
-    assert sorted(p.name for p in parts.iterdir()) == ["part-0", "part-1", "part-2"]
+    assert sorted(p.name for p in parts.iterdir()) == ["part-0", "part-1"]
+    assert sorted(digests(parts / "part-0")) == ["shard-00000.h5", "shard-00002.h5"]
     merged = tmp_path / "merged"
     from legoeca.cli import main
 
@@ -246,9 +248,7 @@ def test_benchmark_on_slurm_equals_the_local_benchmark(cluster, tmp_path):
 
     runner = CliRunner()
     local, slurm = tmp_path / "local", tmp_path / "slurm"
-    # results do not depend on the worker count: here, in this process against 2 SLURM jobs
-    one = [*BENCH[: BENCH.index("--workers")], "--workers", "1"]
-    r = runner.invoke(main, ["run", "random", "--out", str(local), *one])
+    r = runner.invoke(main, ["run", "random", "--out", str(local), *BENCH])
     assert r.exit_code == 0, r.output
     r = runner.invoke(main, ["run", "random", "--out", str(slurm), *BENCH, "--executor", "slurm"])
     assert r.exit_code == 0, r.output

@@ -46,7 +46,7 @@ stop() {  # NAME: TERM the daemon and what runs in its session, wait, then KILL 
 steps() {
   local p
   for p in $(pgrep -x slurmstepd); do
-    tr '\0' '\n' <"/proc/$p/environ" 2>/dev/null | grep -qx "SLURM_CONF=$SLURM_CONF" && echo "$p"
+    tr '\0' '\n' 2>/dev/null <"/proc/$p/environ" | grep -qx "SLURM_CONF=$SLURM_CONF" && echo "$p"
   done
 }
 stop_steps() {

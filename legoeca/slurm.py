@@ -72,7 +72,9 @@ def check_job_script(script: str) -> None:
     )
     if done.returncode != 0:
         said = " ".join(done.stderr.split()) or f"exit status {done.returncode}"
-        raise UserError(f"--executor slurm: SLURM refuses the worker job script: {said}")
+        raise UserError(
+            f"--executor slurm: sbatch --test-only refuses the worker job script: {said}"
+        )
 
 
 @dataclass

@@ -230,7 +230,9 @@ def test_a_job_script_slurm_refuses_is_a_user_error(cluster, tmp_path):
     import dask
 
     with dask.config.set({"jobqueue.slurm.queue": "no-such-partition"}):
-        with pytest.raises(UserError, match="SLURM refuses the worker job script: .*partition"):
+        with pytest.raises(
+            UserError, match="sbatch --test-only refuses the worker job script: .*partition"
+        ):
             run_generate(tiny(manuals=1), tmp_path, progress=False, log=quiet, executor=on_slurm())
 
 

@@ -11,9 +11,8 @@ from pathlib import Path
 
 import click
 
-from benchmark.config import DEFAULT_NOISE
+from benchmark.config import DEFAULT_CPU_S, DEFAULT_MEMORY_GIB, DEFAULT_NOISE
 from benchmark.errors import BenchError
-from benchmark.scanet.policy import POLICIES
 from legoeca.clitools import (
     MANUALS,
     SEED,
@@ -25,7 +24,16 @@ from legoeca.clitools import (
 from legoeca.manual import MAX_STEPS
 
 MAX_POINTS_PER_PART = 100_000  # ten times the default; more only costs memory
-MAX_EPOCHS = 10_000  # SCANet's paper schedule is 100
+
+#: ``-o KEY=VALUE``: a plug-in's own options, checked against what it declares.
+PLUGIN_OPTIONS = click.option(
+    "-o",
+    "--option",
+    "plugin_options",
+    multiple=True,
+    metavar="KEY=VALUE",
+    help="An option of the plug-in (repeatable; `legoeca-bench list` shows each one's).",
+)
 
 
 @click.group(cls=OneLineErrors, context_settings={"help_option_names": ["-h", "--help"]})
@@ -34,15 +42,28 @@ def main() -> None:
 
 
 @main.command("list")
+@user_errors
 def list_cmd() -> None:
-    """Show the known correctors, one line each."""
-    from benchmark.registry import describe
+    """Show the known correctors and trainers, one line each, with their options."""
+    from benchmark import trainers
+    from benchmark.registry import CORRECTORS, describe
+    from legoeca.plugins import declared_options, find
 
     rows = describe()
-    width = max(len(name) for name, _ in rows)
+    width = max(len(name) for name, _ in rows + trainers.describe())
+    click.echo("correctors (legoeca-bench run MODEL -o KEY=VALUE):")
     for name, summary in rows:
-        click.echo(f"{name:<{width}}  {summary}")
-    click.echo(f"{'module:attr':<{width}}  any importable factory(env) or corrector instance")
+        click.echo(f"  {name:<{width}}  {summary}")
+        for option in declared_options(find(CORRECTORS, name)):
+            click.echo(f"  {'':<{width}}    -o {option.describe()}")
+    click.echo(f"  {'module:attr':<{width}}  any importable factory(env) or corrector instance")
+    click.echo("trainers (legoeca-bench train MODEL [STEP] -o KEY=VALUE):")
+    for name, summary in trainers.describe():
+        click.echo(f"  {name:<{width}}  {summary}")
+        for step_name, step in trainers.load_trainer(name).steps.items():
+            click.echo(f"  {'':<{width}}    {step_name}: {step.summary}")
+            for option in step.OPTIONS:
+                click.echo(f"  {'':<{width}}      -o {option.describe()}")
 
 
 @main.command()
@@ -145,36 +166,20 @@ def list_cmd() -> None:
     help="Where the corrector runs: a sealed process (docs/SEAL.md), or here (debugging only).",
 )
 @click.option(
-    "--checkpoint",
-    type=click.Path(dir_okay=False, path_type=Path),
-    default=None,
-    help="Trained model of a learned corrector (scanet: RUN/best.pt).",
+    "--memory-limit",
+    type=click.FloatRange(0.25, 4096),
+    default=DEFAULT_MEMORY_GIB,
+    show_default=True,
+    help="GiB of data memory the sealed corrector may hold (docs/SEAL.md, Limits).",
 )
 @click.option(
-    "--threshold",
-    type=click.FloatRange(0.0, 1.0),
-    default=None,
-    help="scanet: call a part wrong only when P(not correct) >= this (default: off, the "
-    "argmax status, as in the paper).",
+    "--cpu-limit",
+    type=click.FloatRange(1, 10**7),
+    default=DEFAULT_CPU_S,
+    show_default=True,
+    help="CPU seconds the sealed corrector may spend on one step (all its threads).",
 )
-@click.option(
-    "--policy",
-    type=click.Choice(list(POLICIES)),
-    default=None,
-    help="scanet: the correction policy (docs/SCANET.md; default: paper).",
-)
-@click.option(
-    "--device",
-    type=click.Choice(["auto", "cpu", "cuda"]),
-    default=None,
-    help="Learned correctors: where the network runs (default: auto, CUDA when present).",
-)
-@click.option(
-    "--precision",
-    type=click.Choice(["fp32", "bf16"]),
-    default=None,
-    help="Learned correctors: fp32, or bf16 autocast (default: fp32).",
-)
+@PLUGIN_OPTIONS
 @click.option(
     "--progress/--no-progress", default=True, show_default=True, help="Show a progress bar."
 )
@@ -199,36 +204,27 @@ def run(
     image_size: int,
     pictures: int,
     isolation: str,
-    checkpoint: Path | None,
-    threshold: float | None,
-    policy: str | None,
-    device: str | None,
-    precision: str | None,
+    memory_limit: float,
+    cpu_limit: float,
+    plugin_options: tuple[str, ...],
     progress: bool,
 ) -> None:
-    """Run corrector MODEL (a name from `list`, or module:attr) on the test manuals."""
+    """Run corrector MODEL (a name from `list`, or module:attr) on the test manuals; its own
+    options as -o KEY=VALUE."""
     from benchmark.config import BenchConfig
-    from benchmark.registry import ASSEMBLERS, CORRECTORS, resolve_options
+    from benchmark.registry import ASSEMBLERS, corrector_options
     from benchmark.runner import run_benchmark
     from benchmark.sources import dataset_manuals, generated_manuals
     from legoeca.executors import ExecutorConfig, TaskFailed
     from legoeca.manual import ManualConfig
-    from legoeca.plugins import find
+    from legoeca.plugins import find, parse_pairs
 
-    factory = find(CORRECTORS, model)  # an unknown name fails here, before any work
+    # an unknown name or option fails here, before any work
+    options = corrector_options(model, parse_pairs(plugin_options, BenchError))
     find(ASSEMBLERS, assembler)
     pool = ExecutorConfig(executor, workers, scheduler)
     if data is not None and n_manuals is not None:
         raise BenchError("give either --data DIR or --manuals N, not both")
-    checkpoint_path = None if checkpoint is None else str(checkpoint)
-    options = {
-        "checkpoint": checkpoint_path,
-        "threshold": threshold,
-        "policy": policy,
-        "device": device,
-        "precision": precision,
-    }
-    options = resolve_options(factory, {k: v for k, v in options.items() if v is not None})
     config = BenchConfig(
         corrector=model,
         assembler=assembler,
@@ -239,6 +235,8 @@ def run(
         seed=seed,
         workers=workers,
         isolation=isolation,
+        memory_limit_gib=memory_limit,
+        cpu_limit_s=cpu_limit,
         corrector_options=options,
     )
     if data is not None:
@@ -280,223 +278,64 @@ def run(
     click.echo(f"wrote {page} (open it in a browser; the step pictures are in {out}/steps)")
 
 
-def _cache_options(fn):
-    """The options of the prepared-example cache, shared by `prepare` and `train`."""
-    fn = executor_options("cache shards")(fn)
-    fn = click.option(
-        "--workers",
-        type=WORKERS,
-        default=1,
-        show_default=True,
-        help="Processes that prepare the cache (the cache does not depend on it).",
-    )(fn)
-    return click.option(
-        "--cache",
-        type=click.Path(file_okay=False, path_type=Path),
-        default=None,
-        help="Prepared-example cache folder [default: DATA/scanet-cache/TAG].",
-    )(fn)
-
-
-_DATA = click.option(
+@main.command()
+@click.argument("model")
+@click.argument("step", required=False)
+@click.option(
     "--data",
     type=click.Path(file_okay=False, path_type=Path),
     required=True,
-    help="Dataset folder written by `legoeca generate` (needs train and val splits).",
-)
-_CONFIG = click.option(
-    "--config",
-    "config_name",
-    default="small",
-    show_default=True,
-    help="small, paper, tiny (a smoke test), an ablation (docs/SCANET.md) or a JSON file.",
-)
-
-
-@main.command()
-@click.argument("model", type=click.Choice(["scanet"]))
-@_DATA
-@_CONFIG
-@_cache_options
-@click.option(
-    "--progress/--no-progress", default=True, show_default=True, help="Show a progress bar."
-)
-@user_errors
-def prepare(
-    model: str,
-    data: Path,
-    config_name: str,
-    cache: Path | None,
-    workers: int,
-    executor: str,
-    scheduler: str | None,
-    progress: bool,
-) -> None:
-    """Prepare MODEL's (scanet) inputs of a dataset once, into a cache that training reads."""
-    import time
-
-    from benchmark.scanet.cache import prepare_cache
-    from benchmark.scanet.config import load_config
-    from legoeca.executors import ExecutorConfig
-
-    t0 = time.perf_counter()
-    pool = ExecutorConfig(executor, workers, scheduler)
-    summary = prepare_cache(data, load_config(config_name), cache, pool, progress, _say)
-    seconds = time.perf_counter() - t0
-    n = sum(summary.examples.values())
-    click.echo(
-        f"{summary.folder}: {n} examples ({summary.examples['train']} train, "
-        f"{summary.examples['val']} val); made {summary.made} cache files, kept "
-        f"{summary.kept}, in {seconds:.1f} s"
-    )
-
-
-def _say(msg: str) -> None:
-    click.echo(msg, err=True)
-
-
-@main.command()
-@click.argument("model", type=click.Choice(["scanet"]))
-@_DATA
-@_CONFIG
-@click.option(
-    "--out", type=click.Path(file_okay=False, path_type=Path), required=True, help="Run folder."
+    help="Dataset folder written by `legoeca generate`.",
 )
 @click.option(
-    "--epochs",
-    type=click.IntRange(1, MAX_EPOCHS),
+    "--out",
+    type=click.Path(path_type=Path),
     default=None,
-    help="Epochs in all [default: config's].",
+    help="Where the step writes (train: the run folder; see `legoeca-bench list`).",
 )
 @click.option("--seed", type=SEED, default=0, show_default=True, help="Seed.")
-@click.option("--resume", is_flag=True, help="Continue from OUT/last.pt.")
+@click.option("--resume", is_flag=True, help="Continue the run in OUT.")
 @click.option(
-    "--device",
-    type=click.Choice(["auto", "cpu", "cuda"]),
-    default="auto",
+    "--workers",
+    type=WORKERS,
+    default=1,
     show_default=True,
-    help="Where to train: CUDA when present (auto), or as named.",
+    help="Processes for the trainer's preparation work (its results do not depend on it).",
 )
-@click.option(
-    "--precision",
-    type=click.Choice(["fp32", "bf16"]),
-    default="fp32",
-    show_default=True,
-    help="fp32, or bf16 autocast (on a GPU with bf16 support).",
-)
-@click.option(
-    "--loader-workers",
-    type=click.IntRange(0, 64),
-    default=0,
-    show_default=True,
-    help="DataLoader worker processes (the run does not depend on it).",
-)
-@_cache_options
+@executor_options("preparation tasks")
+@PLUGIN_OPTIONS
 @click.option(
     "--progress/--no-progress", default=True, show_default=True, help="Show a progress bar."
 )
 @user_errors
 def train(
     model: str,
+    step: str | None,
     data: Path,
-    config_name: str,
-    out: Path,
-    epochs: int | None,
+    out: Path | None,
     seed: int,
     resume: bool,
-    device: str,
-    precision: str,
-    loader_workers: int,
-    cache: Path | None,
     workers: int,
     executor: str,
     scheduler: str | None,
+    plugin_options: tuple[str, ...],
     progress: bool,
 ) -> None:
-    """Train learned corrector MODEL (scanet) on a generated dataset; checkpoints in OUT."""
-    from benchmark.scanet.config import load_config
-    from benchmark.scanet.train import TrainOptions
-    from benchmark.scanet.train import train as run_training
+    """Run STEP (default: train) of trainer MODEL (a name from `list`, module:attr or an
+    entry point) on dataset DATA; the step's own options as -o KEY=VALUE."""
+    from benchmark.trainers import TrainJob, step_options, trainer_step
     from legoeca.executors import ExecutorConfig
+    from legoeca.plugins import parse_pairs
 
-    opts = TrainOptions(
-        data,
-        load_config(config_name),
-        out,
-        epochs=epochs,
-        seed=seed,
-        resume=resume,
-        progress=progress,
-        device=device,
-        precision=precision,
-        loader_workers=loader_workers,
-        cache=cache,
-        prepare=ExecutorConfig(executor, workers, scheduler),
-    )
-    history = run_training(opts)
-    if history:
-        last = history[-1]
-        click.echo(
-            f"epoch {last['epoch']}: val loss {last['val_loss']:.4f}, status acc "
-            f"{last['val_status_acc']:.3f} (majority {last['val_majority_acc']:.3f}), "
-            f"paper policy acc {last['val_paper_acc']:.3f} (assembler "
-            f"{last['val_assembler_acc']:.3f})"
-        )
-    click.echo(f"wrote {out}/last.pt, best.pt, log.csv, curves.png")
+    chosen, label = trainer_step(model, step)
+    options = step_options(model, chosen, label, parse_pairs(plugin_options, BenchError))
+    pool = ExecutorConfig(executor, workers, scheduler)
+    job = TrainJob(data, out, seed, resume, pool, progress, options, _say)
+    click.echo(chosen.run(job))
 
 
-@main.command()
-@click.argument("model", type=click.Choice(["scanet"]))
-@click.option(
-    "--checkpoint",
-    type=click.Path(dir_okay=False, path_type=Path),
-    required=True,
-    help="Trained model (RUN/best.pt).",
-)
-@_DATA
-@click.option(
-    "--cache",
-    type=click.Path(file_okay=False, path_type=Path),
-    default=None,
-    help="Prepared-example cache folder [default: DATA/scanet-cache/TAG].",
-)
-@click.option(
-    "--device",
-    type=click.Choice(["auto", "cpu", "cuda"]),
-    default="auto",
-    show_default=True,
-    help="Where the network runs.",
-)
-@click.option(
-    "--out",
-    type=click.Path(dir_okay=False, path_type=Path),
-    default=None,
-    help="Write the sweep as JSON here [default: tune.json beside the checkpoint].",
-)
-@click.option(
-    "--progress/--no-progress", default=True, show_default=True, help="Show a progress bar."
-)
-@user_errors
-def tune(
-    model: str,
-    checkpoint: Path,
-    data: Path,
-    cache: Path | None,
-    device: str,
-    out: Path | None,
-    progress: bool,
-) -> None:
-    """Choose MODEL's (scanet) policy and threshold on the val split of DATA."""
-    from benchmark.scanet.checkpoint import pick_device
-    from benchmark.scanet.engine import Loop
-    from benchmark.scanet.tune import format_tune, write_tune
-    from benchmark.scanet.tune import tune as run_tune
-
-    result = run_tune(checkpoint, data, cache, Loop(pick_device(device)), progress=progress)
-    out = out if out is not None else checkpoint.with_name("tune.json")
-    write_tune(result, out)
-    click.echo(format_tune(result))
-    click.echo(f"wrote {out}")
+def _say(msg: str) -> None:
+    click.echo(msg, err=True)
 
 
 @main.command()

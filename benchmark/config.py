@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass, field
+from typing import Any
 
 from benchmark.errors import BenchError
 from legoeca.noise import NoiseConfig
@@ -14,6 +15,12 @@ CORRECTOR_VIEWS = ("clean", "noisy")
 #: lower than the dataset's default on purpose: the two answer different questions.
 DEFAULT_NOISE = "gaussian:sigma=40"
 ISOLATIONS = ("sandbox", "in-process")
+#: The sealed corrector's limits (docs/SEAL.md, "Limits"): its data memory (heap and private
+#: writable mappings, RLIMIT_DATA; CUDA's address-space reservations do not count, so a GPU
+#: works), and the CPU seconds of one correct() call or of its start (RLIMIT_CPU, reset per
+#: call; all its threads count). `legoeca-bench run --memory-limit / --cpu-limit` raise them.
+DEFAULT_MEMORY_GIB = 8.0
+DEFAULT_CPU_S = 1200.0
 
 
 @dataclass(frozen=True)
@@ -31,8 +38,10 @@ class BenchConfig:
     seed: int = 0
     workers: int = 1
     isolation: str = "sandbox"
+    memory_limit_gib: float = DEFAULT_MEMORY_GIB  # the sealed corrector's limits
+    cpu_limit_s: float = DEFAULT_CPU_S
     #: plug-in options the corrector is built with (``PluginEnv.options``), e.g. ``checkpoint``
-    corrector_options: dict[str, str] = field(default_factory=dict)
+    corrector_options: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         if self.corrector_view not in CORRECTOR_VIEWS:

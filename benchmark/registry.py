@@ -37,8 +37,8 @@ CORRECTORS = Kind(
             "training-free: renders each part and its alternatives, keeps the best image fit",
         ),
         "scanet": Builtin(
-            "benchmark.scanet.corrector:ScanetCorrector",
-            "the paper's learned corrector; needs --checkpoint RUN/best.pt (legoeca-bench train)",
+            "benchmark.scanet.plugin:scanet_corrector",
+            "the paper's learned corrector (shipped weights, or -o checkpoint=RUN/best.pt)",
         ),
     },
     BenchError,
@@ -53,11 +53,10 @@ def describe() -> list[tuple[str, str]]:
     return plugins.describe(CORRECTORS)
 
 
-def resolve_options(factory: Any, options: dict) -> dict:
-    """A corrector's options with its own defaults filled in, in the harness, before the run
-    (so results.json records them): the factory's ``resolve_options(options)`` if it has one."""
-    hook = getattr(factory, "resolve_options", None)
-    return dict(hook(options)) if callable(hook) else dict(options)
+def corrector_options(spec: str, given: dict[str, str]) -> dict:
+    """The ``-o KEY=VALUE`` options of corrector ``spec`` checked against its declaration and
+    resolved by its hook, in the harness, before the run (so results.json records them)."""
+    return plugins.check_options(CORRECTORS, spec, plugins.find(CORRECTORS, spec), given)
 
 
 def build_corrector(spec: Any, env: CorrectorEnv) -> Corrector:

@@ -45,6 +45,8 @@ def open_corrector(
             config.image_size,
             hidden_paths=hidden_paths,
             options=config.corrector_options,
+            memory_gib=config.memory_limit_gib,
+            cpu_s=config.cpu_limit_s,
         ) as corrector:
             yield corrector
         return

@@ -37,6 +37,7 @@ from multiprocessing.connection import Connection
 from pathlib import Path
 from typing import Any
 
+from benchmark.config import DEFAULT_CPU_S, DEFAULT_MEMORY_GIB
 from benchmark.errors import BenchError
 
 #: Environment variables the child keeps (what GL, CUDA, BLAS and locales need); all others
@@ -109,13 +110,16 @@ class SandboxedCorrector:
         backend: str | None = None,
         hidden_paths: Sequence[Path | str] = (),
         *,
-        options: Mapping[str, str] | None = None,
+        options: Mapping[str, Any] | None = None,
         namespaces: bool = True,
         timeout_s: float = DEFAULT_TIMEOUT_S,
         start_timeout_s: float = DEFAULT_START_TIMEOUT_S,
+        memory_gib: float = DEFAULT_MEMORY_GIB,
+        cpu_s: float = DEFAULT_CPU_S,
     ) -> None:
         self.spec = spec
         self.timeout_s = float(timeout_s)
+        self.memory_gib, self.cpu_s = float(memory_gib), float(cpu_s)
         self._proc: subprocess.Popen | None = None
         self._conn: Connection | None = None
         hidden = [os.path.realpath(p) for p in hidden_paths]
@@ -137,11 +141,13 @@ class SandboxedCorrector:
             "spec": spec,
             "image_size": int(image_size),
             "backend": backend,
-            "options": {str(k): str(v) for k, v in (options or {}).items()},
+            "options": dict(options or {}),  # plain values, read by the child's own pickle
             "hidden": hidden,
             "sys_path": _child_sys_path(hidden),
             "namespaces": bool(namespaces),
             "workdir": self._workdir,
+            "memory_bytes": int(self.memory_gib * 2**30),
+            "cpu_s": self.cpu_s,
         }
         try:
             self._conn.send_bytes(pickle.dumps(boot))
@@ -257,6 +263,11 @@ class SandboxedCorrector:
             with contextlib.suppress(subprocess.TimeoutExpired):
                 code = proc.wait(timeout=5)
         self.close()
+        if code is not None and code in (-signal.SIGXCPU, 128 + signal.SIGXCPU):
+            return BenchError(
+                f"corrector {self.spec!r} went past its CPU-time limit of {self.cpu_s:g} s "
+                f"{doing} (legoeca-bench run --cpu-limit); stopped it"
+            )
         return BenchError(f"corrector {self.spec!r} stopped {doing}: {_describe_exit(code)}")
 
 
@@ -412,6 +423,8 @@ def _child_main(fd: int) -> None:
     sandbox, detail = "process", "namespaces not asked for"
     if boot["namespaces"]:
         sandbox, detail = _seal(boot["hidden"], fd, workdir)
+    limits = _Limits(boot["memory_bytes"], boot["cpu_s"], boot["spec"])
+    limits.apply()
     os.chdir(workdir)
     os.environ["HOME"] = workdir
     os.environ["TMPDIR"] = workdir
@@ -425,7 +438,9 @@ def _child_main(fd: int) -> None:
             boot["spec"], boot["image_size"], boot["backend"], boot["options"]
         )
     except Exception as exc:
-        if not _is_user_error(exc):
+        if isinstance(exc, MemoryError):
+            exc = limits.memory_message("while starting")
+        elif not _is_user_error(exc):
             exc = f"corrector {boot['spec']!r} failed to build: {type(exc).__name__}: {exc}"
         send("error", _one_line(exc))
         return
@@ -450,6 +465,7 @@ def _child_main(fd: int) -> None:
                 return
             if request[0] == "close":
                 return
+            limits.new_call()
             try:
                 if request[0] == "truth":
                     decisions = corrector.correct_with_truth(request[1], request[2])
@@ -459,6 +475,9 @@ def _child_main(fd: int) -> None:
             except BaseException as exc:  # noqa: B036 - SystemExit of a plug-in is its error too
                 if isinstance(exc, KeyboardInterrupt):
                     raise
+                if isinstance(exc, MemoryError):
+                    send("error", limits.memory_message(f"correcting step {request[1].step}"))
+                    return  # what it allocated may still be held: the process ends here
                 send("error", _one_line(f"corrector {name!r} raised {type(exc).__name__}: {exc}"))
                 continue
             send("ok", answer)
@@ -468,6 +487,42 @@ def _child_main(fd: int) -> None:
                 close = getattr(obj, "close", None)
                 if close is not None:
                     close()
+
+
+class _Limits:
+    """The child's resource limits (docs/SEAL.md "Limits"): the memory one once, the CPU one
+    as a soft limit set again before each call (SIGXCPU ends the process past it)."""
+
+    def __init__(self, memory_bytes: int, cpu_s: float, spec: str) -> None:
+        self.memory_bytes, self.cpu_s, self.spec = memory_bytes, cpu_s, spec
+
+    def apply(self) -> None:
+        import resource
+
+        _, hard = resource.getrlimit(resource.RLIMIT_DATA)
+        limit = (
+            self.memory_bytes if hard == resource.RLIM_INFINITY else min(hard, self.memory_bytes)
+        )
+        resource.setrlimit(resource.RLIMIT_DATA, (limit, hard))
+        self.new_call()
+
+    def new_call(self) -> None:
+        """Allow ``cpu_s`` more CPU seconds from now."""
+        import resource
+
+        use = resource.getrusage(resource.RUSAGE_SELF)
+        soft = math.ceil(use.ru_utime + use.ru_stime + self.cpu_s)
+        _, hard = resource.getrlimit(resource.RLIMIT_CPU)
+        if hard != resource.RLIM_INFINITY:
+            soft = min(soft, hard)
+        resource.setrlimit(resource.RLIMIT_CPU, (soft, hard))
+
+    def memory_message(self, doing: str) -> str:
+        gib = self.memory_bytes / 2**30
+        return (
+            f"corrector {self.spec!r} went past its memory limit of {gib:g} GiB {doing} "
+            "(legoeca-bench run --memory-limit); stopped it"
+        )
 
 
 def _build(

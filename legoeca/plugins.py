@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import importlib
 import importlib.metadata
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -35,8 +35,102 @@ class PluginEnv:
     renderer: Any
     catalog: Catalog
     image_size: int
-    #: the run's plug-in options (e.g. ``checkpoint`` from ``legoeca-bench run --checkpoint``)
-    options: Mapping[str, str] = field(default_factory=dict)
+    #: the run's plug-in options, checked against the plug-in's declaration (`Option`)
+    options: Mapping[str, Any] = field(default_factory=dict)
+
+
+_TRUE, _FALSE = ("1", "true", "yes", "on"), ("0", "false", "no", "off")
+
+
+def boolean(text: str) -> bool:
+    """An option value read as a yes/no (1/0, true/false, yes/no, on/off)."""
+    word = text.strip().lower()
+    if word in _TRUE or word in _FALSE:
+        return word in _TRUE
+    raise ValueError(f"{text!r} is not yes/no")
+
+
+@dataclass(frozen=True)
+class Option:
+    """One option a plug-in declares next to its factory (``factory.OPTIONS``), given as
+    ``-o NAME=VALUE``: read with ``type`` (str, int, float, :func:`boolean`, …), then checked
+    against ``choices`` or the closed range ``bounds``. ``default`` is what the plug-in uses
+    when the option is not given (it is not written into the run's record)."""
+
+    name: str
+    type: Callable[[str], Any] = str
+    default: Any = None
+    help: str = ""
+    choices: tuple[str, ...] = ()
+    bounds: tuple[float, float] | None = None
+    required: bool = False
+
+    def parse(self, text: str) -> Any:
+        """The value of ``text``; ValueError says why it is not one."""
+        if self.choices and text not in self.choices:
+            raise ValueError(f"{text!r} is not one of {', '.join(self.choices)}")
+        try:
+            value = self.type(text)
+        except (TypeError, ValueError) as exc:
+            name = getattr(self.type, "__name__", "value")
+            raise ValueError(f"{text!r} is not a {name} ({exc})") from None
+        if self.bounds is not None and not self.bounds[0] <= value <= self.bounds[1]:
+            raise ValueError(f"{text!r} is not in {self.bounds[0]:g}-{self.bounds[1]:g}")
+        return value
+
+    def describe(self) -> str:
+        """One line for listings: name, type or choices, default, help."""
+        kind = "|".join(self.choices) or getattr(self.type, "__name__", "value")
+        if self.bounds is not None:
+            kind += f" {self.bounds[0]:g}-{self.bounds[1]:g}"
+        default = "required" if self.required else f"default {self.default}"
+        return f"{self.name}={kind} ({default}): {self.help}"
+
+
+def declared_options(plugin: Any) -> tuple[Option, ...]:
+    """The options a factory or instance declares (its ``OPTIONS``; none if it has none)."""
+    return tuple(getattr(plugin, "OPTIONS", ()))
+
+
+def parse_pairs(pairs: Sequence[str], error: type[UserError] = UserError) -> dict[str, str]:
+    """``-o KEY=VALUE`` arguments as a dict; a malformed or repeated key is one line."""
+    out: dict[str, str] = {}
+    for pair in pairs:
+        key, eq, value = pair.partition("=")
+        key = key.strip()
+        if not eq or not key:
+            raise error(f"-o {pair!r}: expected KEY=VALUE")
+        if key in out:
+            raise error(f"-o {key}: given twice")
+        out[key] = value
+    return out
+
+
+def check_options(kind: Kind, spec: str, plugin: Any, given: Mapping[str, str]) -> dict:
+    """The given options read and checked against what ``plugin`` declares, in one place: an
+    unknown key, a bad value or a missing required one is a one-line error naming the
+    plug-in and the option. Then the plug-in's ``resolve_options(options)`` hook, if any,
+    fills in what it resolves before the run (so the run's record says what was used)."""
+    declared = {o.name: o for o in declared_options(plugin)}
+    out = {}
+    for key, text in given.items():
+        if key not in declared:
+            known = ", ".join(declared) if declared else "none"
+            raise kind.error(f"{kind.what} {spec!r}: unknown option {key!r} (its options: {known})")
+        try:
+            out[key] = declared[key].parse(text)
+        except ValueError as exc:
+            raise kind.error(f"{kind.what} {spec!r}: option {key!r}: {exc}") from None
+    for option in declared.values():
+        if option.required and option.name not in out:
+            raise kind.error(f"{kind.what} {spec!r}: option {option.name!r} is required")
+    hook = getattr(plugin, "resolve_options", None)
+    return dict(hook(out)) if callable(hook) else out
+
+
+def option_values(declared: Sequence[Option], options: Mapping[str, Any]) -> dict[str, Any]:
+    """What a plug-in reads: every declared option, its given value or its default."""
+    return {o.name: options.get(o.name, o.default) for o in declared}
 
 
 @dataclass(frozen=True)
@@ -91,12 +185,17 @@ def known_names(kind: Kind) -> list[str]:
 
 
 def describe(kind: Kind) -> list[tuple[str, str]]:
-    """(name, one-line summary) of every known plug-in of a kind."""
+    """(name, one-line summary) of every known plug-in of a kind (its options: `options_of`)."""
     rows = [(name, b.summary) for name, b in kind.builtins.items()]
     for name, ep in sorted(entry_points(kind).items()):
         if name not in kind.builtins:
             rows.append((name, f"plug-in {ep.value}"))
     return rows
+
+
+def options_of(kind: Kind, name: str) -> tuple[Option, ...]:
+    """The options a known plug-in declares (loading its factory), for listings."""
+    return declared_options(find(kind, name))
 
 
 def load_object(kind: Kind, target: str) -> Any:

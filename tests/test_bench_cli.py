@@ -140,3 +140,4 @@ def test_list_shows_builtins():
     lines = result.output.strip().splitlines()
     for name in ("identity", "random", "oracle", "render-compare"):
         assert sum(line.split()[0] == name for line in lines) == 1
+    assert sum(line.split()[0] == "scanet" for line in lines) == 2  # a corrector and a trainer

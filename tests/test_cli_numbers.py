@@ -65,7 +65,7 @@ BASE = {
     ],
     ("legoeca", "show"): ["{data}", "--out", "{tmp}/show.png"],
     ("legoeca-bench", "train"): [
-        *("scanet", "--data", "{data}", "--config", "tiny", "--out", "{tmp}/run", "--no-progress"),
+        *("scanet", "--data", "{data}", "-o", "config=tiny", "--out", "{tmp}/run", "--no-progress"),
     ],
     ("legoeca-bench", "report"): ["{run}", "--no-progress"],
     ("legoeca-bench", "run"): [

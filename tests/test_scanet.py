@@ -127,7 +127,7 @@ def table():
 def trained(tiny_data, tiny_config, tmp_path_factory):
     """One epoch of the tiny config through the CLI."""
     out = tmp_path_factory.mktemp("run") / "run"
-    args = ["train", "scanet", "--data", str(tiny_data), "--config", str(tiny_config)]
+    args = ["train", "scanet", "--data", str(tiny_data), "-o", f"config={tiny_config}"]
     res = CliRunner().invoke(bench, [*args, "--out", str(out), "--no-progress"])
     assert res.exit_code == 0, res.output
     return out
@@ -522,7 +522,7 @@ def test_policy_takes_the_best_seat_that_fits_the_status():
     assert correct_part(asym, cur, near, threshold=0.5, **seats_only) == moved  # 0.7
     assert correct_part(two_fold, cur, near, threshold=0.5, **seats_only) == ("correct", cur)
     assert correct_part(two_fold, cur, near, **seats_only) == moved
-    with pytest.raises(ValueError, match="unknown SCANet policy"):
+    with pytest.raises(KeyError, match="best"):  # names are checked where options are read
         correct_part(asym, cur, h, policy="best")
 
 
@@ -648,14 +648,14 @@ def test_train_errors_are_one_line(trained, tiny_data, tiny_config, tmp_path):
     runner = CliRunner()
     base = ["train", "scanet", "--data", str(tiny_data), "--no-progress"]
     res = runner.invoke(
-        bench, [*base, "--config", str(tiny_config), "--out", str(tmp_path), "--resume"]
+        bench, [*base, "-o", f"config={tiny_config}", "--out", str(tmp_path), "--resume"]
     )
     assert res.exit_code == 2 and "no such checkpoint" in res.output
     other = tmp_path / "other.json"
     other.write_text(json.dumps({**TINY, "d_model": 32}))
-    res = runner.invoke(bench, [*base, "--config", str(other), "--out", str(trained), "--resume"])
+    res = runner.invoke(bench, [*base, "-o", f"config={other}", "--out", str(trained), "--resume"])
     assert res.exit_code == 2 and "another config (d_model differ)" in res.output
-    res = runner.invoke(bench, [*base, "--config", "nope", "--out", str(tmp_path)])
+    res = runner.invoke(bench, [*base, "-o", "config=nope", "--out", str(tmp_path)])
     assert res.exit_code == 2 and "nor a JSON file" in res.output
     with pytest.raises(BenchError, match="no test split"):
         check_split(tiny_data, "test")
@@ -667,7 +667,9 @@ def test_bench_run_scanet_end_to_end(trained, tmp_path):
     args = ["run", "scanet", "--manuals", "1", "--min-steps", "2", "--max-steps", "2"]
     args += ["--image-size", "64", "--points-per-part", "20", "--pictures", "0", "--no-progress"]
     out = tmp_path / "bench"
-    res = runner.invoke(bench, [*args, "--checkpoint", str(trained / "best.pt"), "--out", str(out)])
+    res = runner.invoke(
+        bench, [*args, "-o", f"checkpoint={trained / 'best.pt'}", "--out", str(out)]
+    )
     assert res.exit_code == 0, res.output
     results = json.loads((out / "results.json").read_text())
     assert results["config"]["corrector"] == "scanet"
@@ -675,7 +677,14 @@ def test_bench_run_scanet_end_to_end(trained, tmp_path):
     assert (out / "per_part.csv").read_text().count("\n") > 1
     # --threshold 1: no part is ever sure enough to be called wrong, so nothing changes
     sure = tmp_path / "sure"
-    ckpt = ["--checkpoint", str(trained / "best.pt"), "--threshold", "1", "--policy", "seat-check"]
+    ckpt = [
+        "-o",
+        f"checkpoint={trained / 'best.pt'}",
+        "-o",
+        "threshold=1",
+        "-o",
+        "policy=seat-check",
+    ]
     ckpt += ["--out", str(sure)]
     res = runner.invoke(bench, [*args, *ckpt])
     assert res.exit_code == 0, res.output
@@ -689,8 +698,8 @@ def test_bench_run_scanet_end_to_end(trained, tmp_path):
         kept["metrics"]["corrected"]["component_acc"]
         == kept["metrics"]["assembler"]["component_acc"]
     )
-    res = runner.invoke(bench, [*args, *ckpt[:2], "--threshold", "2", "--out", str(sure)])
-    assert res.exit_code == 2 and "--threshold" in res.output
+    res = runner.invoke(bench, [*args, *ckpt[:2], "-o", "threshold=2", "--out", str(sure)])
+    assert res.exit_code == 2 and "option 'threshold'" in res.output
 
 
 def test_shipped_weights_load_and_run_end_to_end(tmp_path):
@@ -717,7 +726,7 @@ def test_shipped_weights_load_and_run_end_to_end(tmp_path):
     assert options["policy"] == card["policy"]
     assert options.get("threshold") == card["threshold"]
     # a policy given on the command line wins over the card's
-    res = CliRunner().invoke(bench, [*args, "--policy", "paper", "--out", str(tmp_path / "p")])
+    res = CliRunner().invoke(bench, [*args, "-o", "policy=paper", "--out", str(tmp_path / "p")])
     assert res.exit_code == 0, res.output
     chosen = json.loads((tmp_path / "p" / "results.json").read_text())["config"]
     assert chosen["corrector_options"]["policy"] == "paper"

@@ -123,12 +123,13 @@ def test_killed_preparation_resumes_to_the_same_bytes(data, cache, tmp_path):
     folder = tmp_path / "killed"
     cmd = [
         str(Path(sys.executable).parent / "legoeca-bench"),
-        "prepare",
+        "train",
         "scanet",
+        "prepare",
         "--data",
         str(data),
     ]
-    cmd += ["--config", "tiny", "--cache", str(folder), "--no-progress"]
+    cmd += ["-o", "config=tiny", "-o", f"cache={folder}", "--no-progress"]
     proc = subprocess.Popen(cmd, start_new_session=True, stderr=subprocess.DEVNULL)
     deadline = time.monotonic() + 120
     try:
@@ -175,7 +176,8 @@ def test_stale_damaged_and_foreign_caches_are_never_used(data, tiny, cache, tmp_
     runner = CliRunner()
     bad = tmp_path / "bad.json"
     bad.write_text(json.dumps({**tiny.to_dict(), "image_size": 64}))
-    args = ["prepare", "scanet", "--data", str(data), "--config", str(bad), "--cache", str(folder)]
+    args = ["train", "scanet", "prepare", "--data", str(data), "-o", f"config={bad}"]
+    args += ["-o", f"cache={folder}"]
     res = runner.invoke(bench, [*args, "--no-progress"])
     assert res.exit_code == 2 and "image_size differ" in res.output
     assert len(res.output.strip().splitlines()) == 1

@@ -8,6 +8,8 @@ import dataclasses
 import numpy as np
 import pytest
 
+from benchmark.errors import BenchError
+from benchmark.registry import corrector_options
 from benchmark.scanet.config import GRID
 from benchmark.scanet.lattice import pose_bins
 from benchmark.scanet.policy import POLICIES, PartHeads, correct_part, correct_parts
@@ -111,8 +113,8 @@ def test_correct_parts_applies_the_named_policy_to_every_part(parts):
         got = correct_parts([asym, two_fold], [CUR, CUR], [h, h], 0.5, name)
         assert got == [policy(asym, CUR, h, 0.5), policy(two_fold, CUR, h, 0.5)]
     assert correct_parts([asym], [CUR], [h]) == [("position", Pose(-2.5, 3, 2.5, 1))]
-    with pytest.raises(ValueError, match="unknown SCANet policy 'best'.*seat-position"):
-        correct_part(asym, CUR, h, policy="best")
+    with pytest.raises(BenchError, match="option 'policy': 'best' is not one of paper, seat-"):
+        corrector_options("scanet", {"policy": "best"})
 
 
 def test_paper_positions_keep_the_part_inside_the_grid(parts):

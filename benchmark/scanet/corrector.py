@@ -1,4 +1,4 @@
-"""`legoeca-bench run scanet --checkpoint RUN/best.pt`: SCANet as a benchmark corrector.
+"""`legoeca-bench run scanet -o checkpoint=RUN/best.pt`: SCANet as a benchmark corrector.
 
 All parts of a step go through the network in one forward pass (one example, every part a
 query), on CUDA when present. The inputs are built exactly as for training (data.prepare):
@@ -16,37 +16,35 @@ import torch
 from benchmark.correctors.base import CorrectorEnv, Decision, StepView
 from benchmark.errors import BenchError
 from legoeca.assembly import Placement
+from legoeca.plugins import option_values
 
 from . import shipped
 from .checkpoint import autocast, load_model, pick_device
 from .data import PartTable, _chw, collate, pixel_index, prepare
-from .policy import POLICIES, correct_parts, part_heads
+from .plugin import CORRECTOR_OPTIONS
+from .policy import correct_parts, part_heads
 
 
 class ScanetCorrector:
-    """The trained SCANet of `env.options["checkpoint"]` (the shipped weights when none is
-    given, `resolve_options`), with the paper's policy (optional `env.options["threshold"]`
-    on P(not correct), or `env.options["policy"]`, one of `POLICIES`), on
-    `env.options["device"]` (auto, cpu, cuda) at `env.options["precision"]` (fp32, bf16)."""
+    """The trained SCANet of the option `checkpoint` (the shipped weights when none is given,
+    `shipped.resolve_options`), with the option `policy` and `threshold`, on `device` at
+    `precision`: the options declared in :mod:`benchmark.scanet.plugin`, checked there."""
 
     name = "scanet"
     needs: frozenset[str] = frozenset({"assembly_image", "voxels"})
-    resolve_options = staticmethod(shipped.resolve_options)
 
     def __init__(self, env: CorrectorEnv) -> None:
-        options = shipped.resolve_options(dict(getattr(env, "options", None) or {}))
+        given = shipped.resolve_options(dict(getattr(env, "options", None) or {}))
+        options = option_values(CORRECTOR_OPTIONS, given)
         path = options["checkpoint"]
         if env.renderer is None:
             raise BenchError("scanet needs a renderer (it renders each part's image)")
-        threshold = options.get("threshold")
-        self.threshold = None if threshold in (None, "") else float(threshold)
-        self.policy = str(options.get("policy") or "paper")
-        if self.policy not in POLICIES:
-            raise BenchError(f"scanet policy {self.policy!r}: not one of {', '.join(POLICIES)}")
+        threshold = options["threshold"]
+        self.threshold = None if threshold is None else float(threshold)
+        self.policy = str(options["policy"])
         self.env = env
-        self.device = pick_device(options.get("device") or "auto")
-        self.precision = str(options.get("precision") or "fp32")
-        autocast(self.device, self.precision)  # a bad name fails here, in one line
+        self.device = pick_device(options["device"])
+        self.precision = str(options["precision"])
         self.model, state = load_model(path, self.device)
         self.config = self.model.config
         self.crop = int(state["dataset"]["part_crop"])

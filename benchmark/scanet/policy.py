@@ -227,9 +227,8 @@ def correct_part(
     threshold: float | None = None,
     policy: str = "paper",
 ) -> tuple[str, Pose]:
-    """The (status, pose) `policy` gives one part whose assembler pose is `current`."""
-    if policy not in POLICIES:
-        raise ValueError(f"unknown SCANet policy {policy!r} (not one of {', '.join(POLICIES)})")
+    """The (status, pose) `policy` (a name in `POLICIES`, checked where options are read,
+    `benchmark.scanet.plugin`) gives one part whose assembler pose is `current`."""
     return POLICIES[policy](part, current, heads, threshold)
 
 

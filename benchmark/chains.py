@@ -1,7 +1,9 @@
 """The chains of poses the setwise protocol records and scores, declared once (docs/BENCHMARK.md).
 
 A chain is one sequence of poses per part per step: which history (predicted shape) it is
-added to, who answered it, its per_part.csv column prefix and the Table 1 row it scores.
+added to, its per_part.csv column prefix and the Table 1 row it scores. The loop
+(:mod:`benchmark.setwise`) keeps one history per distinct ``history``, and per_part.csv and
+the metrics read their columns from here.
 
 - ``shown``: the assembler's poses on the corrected history, i.e. what the corrector was
   shown (``asm_*``); CR and MPR compare the corrected chain against it.
@@ -21,20 +23,27 @@ POSE_AXES = ("x", "y", "z", "yaw")
 
 @dataclass(frozen=True)
 class Chain:
-    """One chain: name, the history it walks, who answers, column prefix, Table 1 row."""
+    """One chain: name, the history it walks, column prefix, Table 1 row."""
 
     name: str
     history: str  # "corrected" or "alone": the predicted shape its poses are added to
-    answers: str  # "assembler" or "corrector"
     prefix: str  # per_part.csv columns {prefix}_x/y/z/yaw, {prefix}_status, {prefix}_correct
     row: str | None  # the Table 1 row it scores, if any
     records_validity: bool = False  # also {prefix}_valid: a valid placement on its history
 
     @property
+    def pose_columns(self) -> tuple[str, ...]:
+        """{prefix}_x, _y, _z, _yaw."""
+        return tuple(f"{self.prefix}_{a}" for a in POSE_AXES)
+
+    @property
+    def status_column(self) -> str:
+        return f"{self.prefix}_status"
+
+    @property
     def columns(self) -> tuple[str, ...]:
         """This chain's per_part.csv columns, in file order."""
-        cols = [f"{self.prefix}_{a}" for a in POSE_AXES]
-        cols += [f"{self.prefix}_status", f"{self.prefix}_correct"]
+        cols = [*self.pose_columns, self.status_column, self.correct_column]
         if self.records_validity:
             cols.append(f"{self.prefix}_valid")
         return tuple(cols)
@@ -44,16 +53,11 @@ class Chain:
         return f"{self.prefix}_correct"
 
 
-SHOWN = Chain("shown", history="corrected", answers="assembler", prefix="asm", row=None)
+SHOWN = Chain("shown", history="corrected", prefix="asm", row=None)
 CORRECTED = Chain(
-    "corrected",
-    history="corrected",
-    answers="corrector",
-    prefix="cor",
-    row="corrected",
-    records_validity=True,
+    "corrected", history="corrected", prefix="cor", row="corrected", records_validity=True
 )
-ALONE = Chain("alone", history="alone", answers="assembler", prefix="alone", row="assembler")
+ALONE = Chain("alone", history="alone", prefix="alone", row="assembler")
 
 #: Every chain, in the order their columns appear in per_part.csv.
 CHAINS: tuple[Chain, ...] = (SHOWN, CORRECTED, ALONE)

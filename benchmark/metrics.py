@@ -26,40 +26,27 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from benchmark.chains import CORRECTED, POSE_AXES, SHOWN
 from benchmark.errors import BenchError
+from legoeca.assembly import STATUSES
 
 METRICS_VERSION = "1"
 
-STATUSES: tuple[str, ...] = ("correct", "position", "rotation", "both")
-
 STEP_KEYS: tuple[str, str] = ("manual", "step")
 
+_GT_COLUMNS = tuple(f"gt_{a}" for a in POSE_AXES)
+_POSE_COLUMNS = [*_GT_COLUMNS, *SHOWN.pose_columns, *CORRECTED.pose_columns]
+_STATUS_COLUMNS = (SHOWN.status_column, "pred_status")
+_CORRECT_COLUMNS = (SHOWN.correct_column, CORRECTED.correct_column)
+#: The columns every per_part.csv has, first and in this order (the chains' from benchmark.chains).
 PER_PART_COLUMNS: list[str] = [
-    "manual",
-    "step",
+    *STEP_KEYS,
     "part",
     "part_id",
-    "gt_x",
-    "gt_y",
-    "gt_z",
-    "gt_yaw",
-    "asm_x",
-    "asm_y",
-    "asm_z",
-    "asm_yaw",
-    "cor_x",
-    "cor_y",
-    "cor_z",
-    "cor_yaw",
-    "asm_status",
-    "pred_status",
-    "asm_correct",
-    "cor_correct",
+    *_POSE_COLUMNS,
+    *_STATUS_COLUMNS,
+    *_CORRECT_COLUMNS,
 ]
-
-_POSE_COLUMNS = [f"{who}_{axis}" for who in ("gt", "asm", "cor") for axis in ("x", "y", "z", "yaw")]
-_STATUS_COLUMNS = ("asm_status", "pred_status")
-_CORRECT_COLUMNS = ("asm_correct", "cor_correct")
 
 
 # --------------------------------------------------------------------------- helpers

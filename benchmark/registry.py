@@ -8,6 +8,8 @@ process), and a run gets its corrector from :func:`benchmark.runner.open_correct
 
 from __future__ import annotations
 
+import contextlib
+from collections.abc import Iterator, Mapping
 from typing import Any
 
 from benchmark.correctors.base import OPTIONAL_INPUTS, Corrector, CorrectorEnv
@@ -73,3 +75,24 @@ def build_corrector(spec: Any, env: CorrectorEnv) -> Corrector:
             f"corrector {label!r} needs {sorted(unknown)}, not among {sorted(OPTIONAL_INPUTS)}"
         )
     return corrector
+
+
+@contextlib.contextmanager
+def open_built_corrector(
+    spec: Any,
+    image_size: int,
+    options: Mapping[str, Any],
+    backend: str | None = None,
+    renderer_factory: Any = None,
+) -> Iterator[tuple[Corrector, Any]]:
+    """A corrector built here on a renderer of its own (one that never drew the ground
+    truth) and the catalog it was given; both closed after. The sandbox's child and the
+    in-process run build it this one way."""
+    from legoeca.parts import default_catalog
+    from legoeca.tools import closing, open_renderer
+
+    with open_renderer(image_size, backend, renderer_factory) as renderer:
+        catalog = default_catalog()
+        env = CorrectorEnv(renderer, catalog, image_size, dict(options))
+        with closing(build_corrector(spec, env)) as corrector:
+            yield corrector, catalog

@@ -13,15 +13,14 @@ import numpy as np
 import pandas as pd
 
 from benchmark.config import BenchConfig
-from benchmark.correctors.base import Corrector, CorrectorEnv
+from benchmark.correctors.base import Corrector
 from benchmark.errors import BenchError
 from benchmark.metrics import PER_PART_COLUMNS, score_setwise
-from benchmark.registry import build_corrector
+from benchmark.registry import open_built_corrector
 from benchmark.setwise import ManualResult, run_manual
 from benchmark.sources import manual_id
 from legoeca.manual import Manual
-from legoeca.parts import default_catalog
-from legoeca.tools import closing, open_renderer, open_tools
+from legoeca.tools import open_tools
 
 RendererFactory = Callable[[int], Any]
 
@@ -50,11 +49,13 @@ def open_corrector(
         ) as corrector:
             yield corrector
         return
-    size = config.image_size
-    with open_renderer(size, renderer_factory=renderer_factory) as renderer:
-        env = CorrectorEnv(renderer, default_catalog(), size, dict(config.corrector_options))
-        with closing(build_corrector(config.corrector, env)) as corrector:
-            yield corrector
+    with open_built_corrector(
+        config.corrector,
+        config.image_size,
+        config.corrector_options,
+        renderer_factory=renderer_factory,
+    ) as (corrector, _):
+        yield corrector
 
 
 @contextlib.contextmanager

@@ -11,17 +11,17 @@ own catalog, renderer and corrector, and serve one request at a time over a pipe
 namespaces are not available it is a plain spawned process (``sandbox == "process"``) and a
 :class:`SandboxWarning` says so.
 
-Requests carry pickled :class:`~benchmark.correctors.base.StepView` objects (the shape goes
-as its placements, rebuilt on the child's own catalog); answers come back as plain data
-(strings, numbers, lists) read with an unpickler that refuses every global, so a corrector
-cannot run code in the harness. What the seal does and does not cover: docs/SEAL.md.
+This module is the proxy, both ends of it: the harness's :class:`SandboxedCorrector` and
+the child's loop. The bytes on the pipe are :mod:`benchmark.wire`'s (answers in the plain
+format of :mod:`benchmark.answers`, checked by the harness like any answer), the namespaces
+:mod:`benchmark.seal`'s; the child builds its corrector as an in-process run does
+(:func:`benchmark.registry.open_built_corrector`), under the limits of docs/SEAL.md
+"Limits". What the seal does and does not cover: docs/SEAL.md.
 """
 
 from __future__ import annotations
 
 import contextlib
-import ctypes
-import io
 import math
 import os
 import pickle
@@ -37,6 +37,7 @@ from multiprocessing.connection import Connection
 from pathlib import Path
 from typing import Any
 
+from benchmark import wire
 from benchmark.config import DEFAULT_CPU_S, DEFAULT_MEMORY_GIB
 from benchmark.errors import BenchError
 
@@ -72,16 +73,6 @@ KEEP_ENV_PREFIXES = (
 DEFAULT_TIMEOUT_S = 600.0  # one correct() call
 DEFAULT_START_TIMEOUT_S = 300.0  # interpreter, GL context, plug-in import and build
 MAX_ANSWER_BYTES = 16 * 2**20
-
-_CLONE_NEWNS = 0x00020000
-_CLONE_NEWIPC = 0x08000000
-_CLONE_NEWUSER = 0x10000000
-_CLONE_NEWPID = 0x20000000
-_CLONE_NEWNET = 0x40000000
-_MS_RDONLY, _MS_NOSUID, _MS_NODEV, _MS_NOEXEC = 1, 2, 4, 8
-_MS_BIND, _MS_MOVE, _MS_REMOUNT, _MS_REC, _MS_PRIVATE = 4096, 8192, 32, 16384, 1 << 18
-_SYS_MOUNT_SETATTR, _AT_FDCWD, _AT_RECURSIVE, _MOUNT_ATTR_RDONLY = 442, -100, 0x8000, 1
-_PR_SET_PDEATHSIG, _PR_SET_DUMPABLE, _PR_SET_NO_NEW_PRIVS = 1, 4, 38
 
 
 class SandboxWarning(UserWarning):
@@ -176,11 +167,12 @@ class SandboxedCorrector:
 
     # -- the corrector interface ---------------------------------------------------------------
 
-    def correct(self, view: Any) -> list:
-        """The corrector's decisions for one step view, run in the child."""
+    def correct(self, view: Any) -> Any:
+        """The corrector's answer to one step view, run in the child, in the plain format
+        of :mod:`benchmark.answers` (checked by the harness, as every answer is)."""
         return self._call(("correct", view), f"correcting step {view.step}")
 
-    def correct_with_truth(self, view: Any, truth: Any) -> list:
+    def correct_with_truth(self, view: Any, truth: Any) -> Any:
         """The oracle channel: the step's truth goes to the child only for such correctors."""
         if not self.wants_ground_truth:
             raise BenchError(f"corrector {self.name!r} does not take ground truth")
@@ -218,16 +210,16 @@ class SandboxedCorrector:
 
     # -- internals -----------------------------------------------------------------------------
 
-    def _call(self, request: tuple, doing: str) -> list:
+    def _call(self, request: tuple, doing: str) -> Any:
         if self._conn is None:
             raise BenchError(f"corrector {self.spec!r} is closed")
-        buf = io.BytesIO()
-        _ViewPickler(buf, pickle.HIGHEST_PROTOCOL).dump(request)
         try:
-            self._conn.send_bytes(buf.getbuffer())
+            self._conn.send_bytes(wire.dump_request(request))
         except OSError:
             raise self._failure(doing) from None
-        return _decode_decisions(self._receive(self.timeout_s, doing), self.name)
+        from benchmark.answers import PlainAnswer
+
+        return PlainAnswer.from_wire(self._receive(self.timeout_s, doing))
 
     def _receive(self, timeout: float, doing: str, expect: str = "ok") -> Any:
         """The child's next answer (plain data); its error or death becomes a BenchError."""
@@ -244,7 +236,7 @@ class SandboxedCorrector:
                 f"corrector {self.spec!r} gave no answer within {timeout:g} s {doing}; stopped it"
             )
         try:
-            kind, payload = _PlainUnpickler(io.BytesIO(data)).load()
+            kind, payload = wire.load_reply(data)
         except Exception as exc:
             self.close()
             raise BenchError(f"corrector {self.spec!r} sent an unreadable answer ({exc})") from None
@@ -325,73 +317,6 @@ def _describe_exit(code: int | None) -> str:
     return f"its process exited with status {code}"
 
 
-class _ViewPickler(pickle.Pickler):
-    """Pickles requests; the catalog goes by name and a shape as its placements."""
-
-    def persistent_id(self, obj: Any) -> str | None:
-        from legoeca.parts import Catalog
-
-        return "catalog" if isinstance(obj, Catalog) else None
-
-    def reducer_override(self, obj: Any) -> Any:
-        from legoeca.assembly import Assembly
-
-        if type(obj) is Assembly:
-            return _rebuild_shape, (list(obj.placements), obj.catalog)
-        return NotImplemented
-
-
-class _PlainUnpickler(pickle.Unpickler):
-    """Reads the child's answers: plain containers, strings and numbers; no global, ever."""
-
-    def find_class(self, module: str, name: str) -> Any:
-        raise pickle.UnpicklingError(f"refused {module}.{name}")
-
-    def persistent_load(self, pid: Any) -> Any:
-        raise pickle.UnpicklingError("refused a persistent id")
-
-
-def _decode_decisions(payload: Any, name: str) -> list:
-    """(status, Pose) pairs from the child's plain answer (a ``None`` pose is passed on for
-    the answer check to refuse, docs/BENCHMARK.md "Answers")."""
-    from legoeca.assembly import Pose
-
-    if not isinstance(payload, list):
-        raise BenchError(f"corrector {name!r}: malformed answer from its process")
-    out = []
-    for i, item in enumerate(payload):
-        if not (isinstance(item, tuple) and len(item) == 2 and isinstance(item[0], str)):
-            raise BenchError(f"corrector {name!r}: malformed decision {i} from its process")
-        status, pose = item
-        if pose is not None:
-            if not (isinstance(pose, tuple) and len(pose) == 4 and _plain_numbers(pose)):
-                raise BenchError(f"corrector {name!r}: decision {i} has a malformed pose")
-            if not 0 <= pose[3] <= 3:  # Pose() would fold it; the answer check must see it
-                raise BenchError(f"corrector {name!r}: decision {i} field yaw: {pose[3]} not 0-3")
-            try:
-                pose = Pose(pose[0], pose[1], pose[2], pose[3])
-            except ValueError as exc:
-                raise BenchError(f"corrector {name!r}: decision {i} pose: {exc}") from None
-        out.append((status, pose))
-    return out
-
-
-def _plain_numbers(values: tuple) -> bool:
-    x, y, z, yaw = values
-    return (
-        all(type(v) in (int, float) and math.isfinite(v) for v in (x, z))
-        and type(y) is int
-        and type(yaw) is int
-    )
-
-
-def _rebuild_shape(placements: list, catalog: Any) -> Any:
-    """The child's copy of a shape: the same placements added the same way, on its catalog."""
-    from legoeca.assembly import Assembly
-
-    return Assembly.from_placements(placements, catalog, check=False)
-
-
 # ----------------------------------------------------------------------------- child side
 
 # Run as ``python -I -c _CHILD_CODE <package root> <fd>``: nothing else on the command line.
@@ -399,19 +324,6 @@ _CHILD_CODE = (
     "import sys; sys.path.insert(0, sys.argv[1]); "
     "from benchmark.sandbox import _child_main; _child_main(int(sys.argv[2]))"
 )
-
-
-class _ChildUnpickler(pickle.Unpickler):
-    """Reads requests in the child; the catalog name maps to the child's own catalog."""
-
-    def __init__(self, file: Any, catalog: Any) -> None:
-        super().__init__(file)
-        self._catalog = catalog
-
-    def persistent_load(self, pid: Any) -> Any:
-        if pid != "catalog":
-            raise pickle.UnpicklingError(f"unknown persistent id {pid!r}")
-        return self._catalog
 
 
 def _child_main(fd: int) -> None:
@@ -422,7 +334,9 @@ def _child_main(fd: int) -> None:
     workdir = boot["workdir"]
     sandbox, detail = "process", "namespaces not asked for"
     if boot["namespaces"]:
-        sandbox, detail = _seal(boot["hidden"], fd, workdir)
+        from benchmark.seal import seal
+
+        sandbox, detail = seal(boot["hidden"], fd, workdir)
     limits = _Limits(boot["memory_bytes"], boot["cpu_s"], boot["spec"])
     limits.apply()
     os.chdir(workdir)
@@ -431,36 +345,39 @@ def _child_main(fd: int) -> None:
     sys.argv = ["legoeca-corrector"]
 
     def send(kind: str, payload: Any) -> None:
-        conn.send_bytes(pickle.dumps((kind, payload), pickle.HIGHEST_PROTOCOL))
+        conn.send_bytes(wire.dump_reply(kind, payload))
 
-    try:
-        corrector, renderer, catalog = _build(
-            boot["spec"], boot["image_size"], boot["backend"], boot["options"]
-        )
-    except Exception as exc:
-        if isinstance(exc, MemoryError):
-            exc = limits.memory_message("while starting")
-        elif not _is_user_error(exc):
-            exc = f"corrector {boot['spec']!r} failed to build: {type(exc).__name__}: {exc}"
-        send("error", _one_line(exc))
-        return
+    from benchmark.answers import to_plain
     from benchmark.correctors.base import uses_ground_truth
+    from benchmark.registry import open_built_corrector
 
-    name = corrector.name
-    send(
-        "hello",
-        {
-            "name": name,
-            "needs": sorted(str(n) for n in getattr(corrector, "needs", frozenset())),
-            "wants_ground_truth": uses_ground_truth(corrector),
-            "sandbox": sandbox,
-            "detail": detail,
-        },
-    )
-    try:
+    with contextlib.ExitStack() as stack:
+        try:
+            built = open_built_corrector(
+                boot["spec"], boot["image_size"], boot["options"], backend=boot["backend"]
+            )
+            corrector, catalog = stack.enter_context(built)
+        except Exception as exc:
+            if isinstance(exc, MemoryError):
+                exc = limits.memory_message("while starting")
+            elif not _is_user_error(exc):
+                exc = f"corrector {boot['spec']!r} failed to build: {type(exc).__name__}: {exc}"
+            send("error", _one_line(exc))
+            return
+        name = corrector.name
+        send(
+            "hello",
+            {
+                "name": name,
+                "needs": sorted(str(n) for n in getattr(corrector, "needs", frozenset())),
+                "wants_ground_truth": uses_ground_truth(corrector),
+                "sandbox": sandbox,
+                "detail": detail,
+            },
+        )
         while True:
             try:
-                request = _ChildUnpickler(io.BytesIO(conn.recv_bytes()), catalog).load()
+                request = wire.load_request(conn.recv_bytes(), catalog)
             except EOFError:
                 return
             if request[0] == "close":
@@ -471,7 +388,7 @@ def _child_main(fd: int) -> None:
                     decisions = corrector.correct_with_truth(request[1], request[2])
                 else:
                     decisions = corrector.correct(request[1])
-                answer = _encode_decisions(decisions, name)
+                answer = to_plain(decisions).to_wire()
             except BaseException as exc:  # noqa: B036 - SystemExit of a plug-in is its error too
                 if isinstance(exc, KeyboardInterrupt):
                     raise
@@ -481,12 +398,6 @@ def _child_main(fd: int) -> None:
                 send("error", _one_line(f"corrector {name!r} raised {type(exc).__name__}: {exc}"))
                 continue
             send("ok", answer)
-    finally:
-        for obj in (corrector, renderer):
-            with contextlib.suppress(Exception):
-                close = getattr(obj, "close", None)
-                if close is not None:
-                    close()
 
 
 class _Limits:
@@ -518,53 +429,18 @@ class _Limits:
         resource.setrlimit(resource.RLIMIT_CPU, (soft, hard))
 
     def memory_message(self, doing: str) -> str:
+        """The one line for a corrector past its memory limit; the limit is eased a little,
+        so that the line can still be sent (the process ends right after)."""
+        import resource
+
+        soft, hard = resource.getrlimit(resource.RLIMIT_DATA)
+        with contextlib.suppress(ValueError, OSError):
+            resource.setrlimit(resource.RLIMIT_DATA, (min(hard, soft + 2**28), hard))
         gib = self.memory_bytes / 2**30
         return (
             f"corrector {self.spec!r} went past its memory limit of {gib:g} GiB {doing} "
             "(legoeca-bench run --memory-limit); stopped it"
         )
-
-
-def _build(
-    spec: str, image_size: int, backend: str | None, options: dict[str, str]
-) -> tuple[Any, Any, Any]:
-    """The child's catalog, renderer and corrector (the one place a corrector is built)."""
-    from benchmark.correctors.base import CorrectorEnv
-    from benchmark.registry import build_corrector
-    from legoeca.parts import default_catalog
-    from legoeca.render import Renderer
-
-    catalog = default_catalog()
-    renderer = Renderer(image_size, image_size, backend=backend)
-    env = CorrectorEnv(renderer=renderer, catalog=catalog, image_size=image_size, options=options)
-    return build_corrector(spec, env), renderer, catalog
-
-
-def _encode_decisions(decisions: Any, name: str) -> list:
-    """A corrector's answer as plain data: [(status, (x, y, z, yaw) | None), ...]."""
-    from legoeca.assembly import Pose
-
-    try:
-        items = list(decisions)
-    except TypeError:
-        raise BenchError(f"corrector {name!r} must return a list of (status, pose)") from None
-    out = []
-    for i, item in enumerate(items):
-        try:
-            status, pose = item
-        except (TypeError, ValueError):
-            raise BenchError(
-                f"corrector {name!r}: decision {i} is not a (status, pose) pair"
-            ) from None
-        if not isinstance(status, str):
-            raise BenchError(f"corrector {name!r}: decision {i} status {status!r} is not a str")
-        if pose is not None and type(pose) is not Pose:
-            raise BenchError(
-                f"corrector {name!r}: decision {i} pose is a {type(pose).__name__}, not a Pose"
-            )
-        plain = None if pose is None else (pose.x, pose.y, pose.z, pose.yaw)
-        out.append((str(status), plain))
-    return out
 
 
 def _is_user_error(exc: BaseException) -> bool:
@@ -575,167 +451,3 @@ def _is_user_error(exc: BaseException) -> bool:
 
 def _one_line(message: Any) -> str:
     return " ".join(str(message).split())
-
-
-# ----------------------------------------------------------------------------- the seal
-
-
-def _seal(hidden: Sequence[str], keep_fd: int, workdir: str) -> tuple[str, str]:
-    """Enter the namespaces and drop privileges; returns (sandbox, detail) in the server.
-
-    Forks twice: the first process waits outside the new pid namespace, the second is its
-    pid 1 (it mounts, then only reaps), the third serves. The inherited file system becomes
-    read-only; on top come a fresh /proc, empty read-only covers over the hidden paths and
-    /run, a minimal /dev and a private writable working folder. A failure before anything
-    changed leaves a plain process; a later one is reported the same way (``"process"``).
-    """
-    libc = ctypes.CDLL(None, use_errno=True)
-    root = os.geteuid() == 0
-    uid, gid = os.getuid(), os.getgid()
-    flags = _CLONE_NEWNS | _CLONE_NEWPID | _CLONE_NEWNET | _CLONE_NEWIPC
-    try:
-        _check(libc.unshare(flags | (0 if root else _CLONE_NEWUSER)), "unshare")
-    except OSError as exc:
-        return "process", str(exc)
-    failure = ""
-    try:
-        if not root:
-            _map_ids(uid, gid)
-        _check(libc.mount(None, b"/", None, _MS_REC | _MS_PRIVATE, None), "private mounts")
-    except OSError as exc:
-        failure = str(exc)
-    _fork_and_wait(keep_fd, libc)  # returns in the new namespace's pid 1
-    if not failure:
-        try:
-            _mount_files(libc, hidden, workdir)
-        except OSError as exc:
-            failure = str(exc)
-    _fork_and_wait(keep_fd, libc)  # pid 1 reaps; the server goes on
-    try:
-        _drop_privileges(libc)
-    except OSError as exc:
-        failure = failure or str(exc)
-    if failure:
-        return "process", f"namespaces incomplete: {failure}"
-    return "namespaces", "mount, pid, network and IPC namespaces; hidden paths covered"
-
-
-def _mount_files(libc: Any, hidden: Sequence[str], workdir: str) -> None:
-    """The child's view of the file system (see :func:`_seal`)."""
-    _readonly_tree(libc, "/")
-    safe = _MS_NOSUID | _MS_NODEV | _MS_NOEXEC
-    if libc.mount(b"proc", b"/proc", b"proc", safe, b"subset=pid") != 0:
-        _check(libc.mount(b"proc", b"/proc", b"proc", safe, None), "mount /proc")
-    for path in [*hidden, "/run"]:
-        _hide(libc, path)
-    _check(
-        libc.mount(b"tmpfs", workdir.encode(), b"tmpfs", _MS_NOSUID | _MS_NODEV, b"mode=0700"),
-        "mount the working folder",
-    )
-    _fresh_dev(libc, workdir)
-
-
-def _readonly_tree(libc: Any, path: str) -> None:
-    """Make every mount at and under ``path`` read-only (mount_setattr, Linux 5.12+)."""
-    attr = (ctypes.c_uint64 * 4)(_MOUNT_ATTR_RDONLY, 0, 0, 0)
-    result = libc.syscall(
-        _SYS_MOUNT_SETATTR, _AT_FDCWD, path.encode(), _AT_RECURSIVE, ctypes.byref(attr), 32
-    )
-    _check(result, "read-only file system")
-
-
-def _fresh_dev(libc: Any, workdir: str) -> None:
-    """Replace /dev by a tmpfs holding only the harmless nodes and the GPU ones (no disks)."""
-    stage = os.path.join(workdir, ".dev")
-    os.mkdir(stage)
-    _check(libc.mount(b"tmpfs", stage.encode(), b"tmpfs", _MS_NOSUID, b"mode=0755"), "/dev")
-    nodes = ["null", "zero", "full", "random", "urandom", "tty"]
-    nodes += [os.path.relpath(p, "/dev") for p in _device_nodes()]
-    for name in nodes:
-        source = os.path.join("/dev", name)
-        target = os.path.join(stage, name)
-        if os.path.isdir(source):
-            os.makedirs(target, exist_ok=True)
-        elif os.path.exists(source):
-            os.makedirs(os.path.dirname(target), exist_ok=True)
-            open(target, "w").close()
-        else:
-            continue
-        _check(libc.mount(source.encode(), target.encode(), None, _MS_BIND, None), source)
-    for name, to in (("fd", "/proc/self/fd"), ("stdin", "/proc/self/fd/0")):
-        os.symlink(to, os.path.join(stage, name))
-    os.symlink("/proc/self/fd/1", os.path.join(stage, "stdout"))
-    os.symlink("/proc/self/fd/2", os.path.join(stage, "stderr"))
-    os.mkdir(os.path.join(stage, "shm"))
-    shm = os.path.join(stage, "shm").encode()
-    _check(libc.mount(b"tmpfs", shm, b"tmpfs", _MS_NOSUID | _MS_NODEV, b"mode=1777"), "/dev/shm")
-    _check(libc.mount(stage.encode(), b"/dev", None, _MS_MOVE, None), "move /dev")
-    os.rmdir(stage)
-
-
-def _fork_and_wait(keep_fd: int, libc: Any) -> None:
-    """Fork; the parent closes the pipe, waits for the child and exits with its status."""
-    pid = os.fork()
-    if pid == 0:
-        libc.prctl(_PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0)
-        return
-    os.close(keep_fd)
-    libc.prctl(_PR_SET_DUMPABLE, 0, 0, 0, 0)  # nothing may ptrace or read this process
-    code = 1
-    while True:
-        try:
-            done, status = os.wait()
-        except ChildProcessError:
-            break
-        if done == pid:
-            code = os.waitstatus_to_exitcode(status)
-            code = 128 - code if code < 0 else code
-            break
-    os._exit(code)
-
-
-def _hide(libc: Any, path: str) -> None:
-    """Cover a folder with an empty read-only tmpfs, a file with an empty read-only one."""
-    target = path.encode()
-    flags = _MS_RDONLY | _MS_NOSUID | _MS_NODEV | _MS_NOEXEC
-    if os.path.isdir(path):
-        _check(libc.mount(b"tmpfs", target, b"tmpfs", flags, b"size=4k,mode=0555"), path)
-    elif os.path.exists(path):
-        _check(libc.mount(b"/dev/null", target, None, _MS_BIND, None), path)
-        _check(libc.mount(None, target, None, _MS_BIND | _MS_REMOUNT | flags, None), path)
-
-
-def _drop_privileges(libc: Any) -> None:
-    """Enter a nested user namespace: no capability over the mounts above, which it locks
-    (read-only and covered stay so); then no_new_privs, so no setuid binary helps."""
-    uid, gid = os.geteuid(), os.getegid()  # as seen here, before the new namespace
-    _check(libc.unshare(_CLONE_NEWUSER | _CLONE_NEWNS), "nested user namespace")
-    _map_ids(uid, gid)
-    _check(libc.prctl(_PR_SET_NO_NEW_PRIVS, 1, 0, 0, 0), "no_new_privs")
-    libc.prctl(_PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0)
-
-
-def _device_nodes() -> list[str]:
-    """GPU device nodes a renderer or a learned corrector may open."""
-    out = []
-    if os.path.isdir("/dev/dri"):
-        out.append("/dev/dri")
-    with contextlib.suppress(OSError):
-        out += [os.path.join("/dev", n) for n in os.listdir("/dev") if n.startswith("nvidia")]
-    return out
-
-
-def _map_ids(uid: int, gid: int) -> None:
-    """Map this user to root inside the user namespace just entered."""
-    with open("/proc/self/setgroups", "w") as f:
-        f.write("deny")
-    with open("/proc/self/uid_map", "w") as f:
-        f.write(f"0 {uid} 1")
-    with open("/proc/self/gid_map", "w") as f:
-        f.write(f"0 {gid} 1")
-
-
-def _check(result: int, what: str) -> None:
-    if result != 0:
-        err = ctypes.get_errno()
-        raise OSError(err, f"{what}: {os.strerror(err)}")

@@ -75,7 +75,8 @@ def run_manual(manual: Manual, config: BenchConfig, tools: Tools, corrector: Any
     # one image at a time: when the corrected shape is the truth, the assembler's shape before
     # is the frame just drawn, and the renderer answers it without drawing (`reuse`)
     clean_images = step_images(manual, tools.renderer, catalog)
-    history = {"corrected": Assembly(catalog), "alone": Assembly(catalog)}
+    history = {c.history: Assembly(catalog) for c in CHAINS}  # one shape per history
+    corrected_history, alone_history = history[CORRECTED.history], history[ALONE.history]
     rows: list[dict] = []
     for k, step in enumerate(manual.steps):
         truth = step.parts
@@ -86,14 +87,14 @@ def run_manual(manual: Manual, config: BenchConfig, tools: Tools, corrector: Any
         shown = Prediction(
             tools,
             camera,
-            history["corrected"],
+            corrected_history,
             parts,
-            assemble(tools, noisy, history["corrected"], parts, camera),
+            assemble(tools, noisy, corrected_history, parts, camera),
         )
-        if history["corrected"].placements == history["alone"].placements:
+        if corrected_history.placements == alone_history.placements:
             alone_poses = shown.poses
         else:
-            alone_poses = assemble(tools, noisy, history["alone"], parts, camera)
+            alone_poses = assemble(tools, noisy, alone_history, parts, camera)
         shown_labels = match_and_label(catalog, truth, shown.poses)
         # the corrector
         view = step_view(
@@ -106,7 +107,7 @@ def run_manual(manual: Manual, config: BenchConfig, tools: Tools, corrector: Any
             frozenset(getattr(corrector, "needs", frozenset())),
         )
         answer = _ask(corrector, view, shown_labels)
-        statuses, corrected = check_answer(answer, history["corrected"], parts, name_of(corrector))
+        statuses, corrected = check_answer(answer, corrected_history, parts, name_of(corrector))
         labels = {
             SHOWN: shown_labels,
             # ties keep the match the corrector was shown (docs/BENCHMARK.md, "Matching")
@@ -119,15 +120,15 @@ def run_manual(manual: Manual, config: BenchConfig, tools: Tools, corrector: Any
                 else match_and_label(catalog, truth, alone_poses)
             ),
         }
-        valid = _add_step(history["corrected"], truth, corrected)
-        _add_step(history["alone"], truth, alone_poses)
+        valid = _add_step(corrected_history, truth, corrected)
+        _add_step(alone_history, truth, alone_poses)
         mid = manual_id(manual)
         for i, gt in enumerate(truth):
             rows.append(
                 _row(mid, k, i, gt, {c: labels[c][i] for c in CHAINS}, statuses[i], valid[i])
             )
     truth_shape = Assembly.from_placements(manual.placements, catalog, check=False)
-    shapes = {"assembler": history["alone"], "corrected": history["corrected"]}
+    shapes = {"assembler": alone_history, "corrected": corrected_history}
     cd = manual_chamfer(truth_shape, shapes, config.points_per_part, cd_sampling_seed(config.seed))
     return ManualResult(
         manual_id(manual),

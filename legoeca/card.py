@@ -20,6 +20,7 @@ from pathlib import Path
 
 import h5py
 
+from .assembly import STATUSES
 from .errors import UserError
 from .seeds import SPLITS
 from .shards.manifest import Manifest
@@ -310,8 +311,7 @@ def readme(facts: dict) -> str:
         f"{len(facts['shards'])} shards; {t['all_correct']:,} examples have every part correct. "
         "Part statuses: "
         + ", ".join(
-            f"{s} {100 * facts['statuses'].get(s, 0) / parts_total:.1f} %"
-            for s in ("correct", "position", "rotation", "both")
+            f"{s} {100 * facts['statuses'].get(s, 0) / parts_total:.1f} %" for s in STATUSES
         )
         + ".",
         "",
@@ -374,11 +374,7 @@ def _stats_section(stats: dict) -> list[str]:
         "## Figures (`legoeca stats --card`)",
         "",
         f"{stats['examples']:,} examples, {stats['parts_per_step']['mean']:.2f} parts per step; "
-        "status share: "
-        + ", ".join(
-            f"{s} {100 * share[s]:.1f} %" for s in ("correct", "position", "rotation", "both")
-        )
-        + ".",
+        "status share: " + ", ".join(f"{s} {100 * share[s]:.1f} %" for s in STATUSES) + ".",
         "",
     ]
     titles = {

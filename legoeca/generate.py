@@ -29,6 +29,7 @@ from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
 
 from .assembly import STATUSES, Assembly
+from .configdiff import differing_keys
 from .errors import UserError
 from .executors import ExecutorConfig, open_executor
 from .labels import dedupe, match_and_label
@@ -317,13 +318,8 @@ def _resume_plan(config: GenerateConfig, out_dir: Path, log: Callable[[str], Non
     if not (out_dir / MANIFEST).exists():
         return fresh
     old = read_manifest(out_dir)
-    old_content = {k: v for k, v in old.config.items() if k not in GenerateConfig.RUN_ONLY}
-    if old_content != config.content_dict() or old.seed != config.seed:
-        diff = sorted(
-            k
-            for k in set(old_content) | set(config.content_dict())
-            if old_content.get(k) != config.content_dict().get(k)
-        )
+    diff = differing_keys(old.config, config.to_dict(), ignore=GenerateConfig.RUN_ONLY)
+    if diff or old.seed != config.seed:
         raise UserError(
             f"{out_dir} holds a dataset made with another config "
             f"({', '.join(diff) or 'seed'} differ); use a new --out or empty it"

@@ -4,7 +4,7 @@
 (:class:`AnswerError` names the assembler and what was wrong). :class:`Prediction` is one
 answer and what derives from it, each computed only when asked: the predicted placements,
 the erroneous render (the shape plus the predicted parts), the part images and the shape
-after the step. :func:`pose_problem` is the one check that a pose is on the lattice.
+after the step. :func:`lattice_problem` is the one check that a pose is on the lattice.
 """
 
 from __future__ import annotations
@@ -29,18 +29,23 @@ class AnswerError(UserError):
 
 
 def pose_problem(pose: Any) -> str | None:
-    """What keeps ``pose`` off the lattice (None if nothing): a real :class:`Pose` with x and z
-    finite multiples of 0.5 stud, y a whole number of plates and yaw an int 0-3."""
+    """What keeps ``pose`` off the lattice (None if nothing): a real :class:`Pose` whose fields
+    pass :func:`lattice_problem`."""
     if type(pose) is not Pose:
         return f"{pose!r} is not a Pose"
-    for axis in ("x", "z"):
-        v = getattr(pose, axis)
+    return lattice_problem(pose.x, pose.y, pose.z, pose.yaw)
+
+
+def lattice_problem(x: Any, y: Any, z: Any, yaw: Any) -> str | None:
+    """The one check of a pose's fields: x and z finite float multiples of 0.5 stud, y a whole
+    number of plates (an int) and yaw an int 0-3 (what ``Pose`` would make of them, unfolded)."""
+    for axis, v in (("x", x), ("z", z)):
         if type(v) is not float or not math.isfinite(v) or (2 * v) % 1:
             return f"{axis} {v!r} is not a multiple of 0.5 stud"
-    if type(pose.y) is not int:
-        return f"y {pose.y!r} is not a whole number of plates"
-    if type(pose.yaw) is not int or not 0 <= pose.yaw <= 3:
-        return f"yaw {pose.yaw!r} is not an int 0-3"
+    if type(y) is not int:
+        return f"y {y!r} is not a whole number of plates"
+    if type(yaw) is not int or not 0 <= yaw <= 3:
+        return f"yaw {yaw!r} is not an int 0-3"
     return None
 
 

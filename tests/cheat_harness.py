@@ -19,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
+from benchmark.answers import to_plain
 from benchmark.correctors.base import CorrectorEnv, StepView, ViewPart
 from legoeca.assembly import Assembly, Pose
 from legoeca.manual import generate_manual
@@ -75,7 +76,7 @@ def main() -> None:
         isolation = "none"
     out = {
         "truth": [p.pose.to_list() for p in truth],
-        "decisions": [[s, p.to_list()] for s, p in decisions],
+        "decisions": [[s, list(p)] for s, p in to_plain(decisions).decisions],
         "sandbox": isolation,
     }
     print(json.dumps(out), flush=True)

@@ -36,7 +36,7 @@ def test_unbounded_allocation_stops_at_the_memory_limit(view):
     assert max(before, peak_kib) < 2 * 2**20  # no child ever held 2 GiB: the limit held
     # the harness goes on: a fresh corrector answers on the same machine
     with SandboxedCorrector("identity", 64) as identity:
-        assert len(identity.correct(view)) == len(view.parts)
+        assert len(identity.correct(view).decisions) == len(view.parts)
 
 
 def test_a_spinning_corrector_stops_at_the_cpu_limit(view):

@@ -19,6 +19,7 @@ import cheaters
 import numpy as np
 import pytest
 
+from benchmark.answers import check_answer, to_plain
 from benchmark.correctors.base import CorrectorEnv, StepTruth
 from benchmark.errors import BenchError
 from benchmark.registry import build_corrector
@@ -179,8 +180,8 @@ def test_builtins_answer_as_in_process(started, spec):
     with Renderer(SIZE, SIZE) as renderer:
         local = build_corrector(spec, CorrectorEnv(renderer, default_catalog(), SIZE))
         for view in views:
-            assert sealed.correct(view) == local.correct(view)
-    assert all(isinstance(p, Pose) for _, p in sealed.correct(views[-1]))
+            assert sealed.correct(view) == to_plain(local.correct(view))
+    assert all(type(p) is tuple and len(p) == 4 for _, p in sealed.correct(views[-1]).decisions)
 
 
 def test_the_oracle_gets_truth_only_through_its_channel(started):
@@ -188,7 +189,7 @@ def test_the_oracle_gets_truth_only_through_its_channel(started):
     assert oracle.wants_ground_truth
     views, truths = step_views(oracle.needs)
     got = oracle.correct_with_truth(views[1], truths[1])
-    assert got == list(zip(truths[1].statuses, truths[1].poses, strict=True))
+    assert got == to_plain(zip(truths[1].statuses, truths[1].poses, strict=True))
     with pytest.raises(BenchError, match="oracle.*needs ground truth"):
         oracle.correct(views[1])
     with pytest.raises(BenchError, match="does not take ground truth"):
@@ -199,7 +200,7 @@ def test_the_plain_process_fallback_still_works(started):
     plain = started["plain"]
     assert plain.sandbox == "process"
     views, _ = step_views(plain.needs)
-    assert plain.correct(views[0]) == [("correct", p.pose) for p in views[0].parts]
+    assert plain.correct(views[0]) == to_plain([("correct", p.pose) for p in views[0].parts])
 
 
 def test_errors_come_back_as_one_line_and_the_child_survives(started):
@@ -210,11 +211,12 @@ def test_errors_come_back_as_one_line_and_the_child_survives(started):
     assert str(err.value) == "corrector 'misfit' raised ValueError: bad luck second line"
     with pytest.raises(BenchError, match="'misfit' raised SystemExit: 3"):
         misfit.correct(views[1])
-    with pytest.raises(BenchError, match="decision 0 pose is a tuple, not a Pose"):
-        misfit.correct(views[2])
+    tuples = misfit.correct(views[2])  # the answer check refuses them, as it would in-process
+    with pytest.raises(BenchError, match=r"decision 0 \(\w+\): pose: \(0, 0, 0, 0\) is not a Pose"):
+        check_answer(tuples, views[2].shape, views[2].parts, misfit.name)
     # the child still serves, and it saw exactly what the harness holds
     view = dataclasses.replace(views[2], step=3)
-    assert misfit.correct(view) == [("correct", p.pose) for p in view.parts]
+    assert misfit.correct(view) == to_plain([("correct", p.pose) for p in view.parts])
     for view in views:
         view = dataclasses.replace(view, step=4)
         with pytest.raises(BenchError, match="ECHO") as err:
@@ -270,11 +272,16 @@ def test_the_environment_is_scrubbed(monkeypatch, tmp_path):
 
 
 def test_a_tampered_yaw_from_the_child_is_refused_not_folded():
-    """Pose() folds yaw modulo 4; an answer decoded from the child must not be folded."""
-    from benchmark.sandbox import _decode_decisions
+    """Pose() folds yaw modulo 4; a plain answer from the child must not be folded."""
+    from benchmark.answers import PlainAnswer
+    from legoeca.assemblers.base import StepPart
 
-    assert _decode_decisions([("correct", (1.5, 2, 0.0, 3))], "c") == [
-        ("correct", Pose(1.5, 2, 0.0, 3))
-    ]
-    with pytest.raises(BenchError, match="decision 0 field yaw: 4"):
-        _decode_decisions([("correct", (1.5, 2, 0.0, 4))], "c")
+    def check(fields):
+        plain = PlainAnswer.from_wire(([("correct", fields)], ""))
+        return check_answer(plain, Assembly(default_catalog()), (StepPart("3001", 4),), "c")
+
+    assert check((1.5, 2, 0.0, 3))[1] == (Pose(1.5, 2, 0.0, 3),)
+    with pytest.raises(BenchError, match="decision 0 \\(3001\\): pose: yaw 4 is not an int 0-3"):
+        check((1.5, 2, 0.0, 4))
+    with pytest.raises(BenchError, match="pose: x 1 is not a multiple"):  # an int, not a float
+        check((1, 2, 0.0, 3))

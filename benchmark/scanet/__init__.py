@@ -1,2 +1,3 @@
 """SCANet, the paper's learned corrector: config, model, data, loss, policy, training and the
-benchmark plug-in (docs/SCANET.md). Every module but `config` and `policy` imports torch."""
+benchmark plug-ins (docs/SCANET.md). `config`, `lattice`, `seats`, `policy`, `shipped` and
+`plugin` (the corrector's and trainer's declarations) do not import torch; the others do."""

@@ -27,7 +27,8 @@ def _ce(logits: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
 
 
 def layer_loss(out: dict, batch: dict, config: ScanetConfig) -> dict[str, torch.Tensor]:
-    """The three terms of one decoder layer (means over the parts each one covers)."""
+    """The four terms of one decoder layer, position, rotation, status and seat (means over
+    the parts each one covers)."""
     m = batch["part_mask"]
     status = batch["status"]
     pos_m = m & torch.isin(status, torch.tensor(POSITION_WRONG, device=status.device))

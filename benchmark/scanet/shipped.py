@@ -1,5 +1,5 @@
 """The SCANet weights that ship with the package, and their model card (docs/SCANET.md,
-"Shipped weights"): `legoeca-bench run scanet` without `--checkpoint` uses them, with the
+"Shipped weights"): `legoeca-bench run scanet` without `-o checkpoint=…` uses them, with the
 policy and threshold the card says were chosen on the val split."""
 
 from __future__ import annotations
@@ -51,7 +51,7 @@ def ship(checkpoint: Path, tune_json: Path, name: str, card_fields: dict) -> Pat
     """Write shipped weights `name` from a training run: the checkpoint without its optimiser
     state (weights, config, history, dataset, versions), and its card: `card_fields` (data
     command, seeds, training time, …) with the policy and threshold of the val sweep
-    (`legoeca-bench tune`) and the val curves of the run."""
+    (`legoeca-bench train scanet tune`) and the val curves of the run."""
     import torch
 
     from .checkpoint import load_checkpoint, save_checkpoint

@@ -20,6 +20,7 @@ import numpy as np
 import torch
 
 from benchmark.errors import BenchError
+from legoeca.configdiff import differing_keys
 from legoeca.executors import ExecutorConfig
 
 from .cache import CachedExamples, prepare_cache
@@ -70,9 +71,7 @@ def manifest_sha256(folder: Path) -> str:
 def _check_same_config(config: ScanetConfig, state: dict, path: Path) -> None:
     saved = ScanetConfig.from_dict(state["config"], str(path)).to_dict()  # new keys filled in
     mine = config.to_dict()
-    diff = sorted(
-        k for k in set(saved) | set(mine) if k != "epochs" and saved.get(k) != mine.get(k)
-    )
+    diff = differing_keys(saved, mine, ignore=("epochs",))
     if diff:
         raise BenchError(
             f"{path}: the checkpoint was trained with another config ({', '.join(diff)} differ)"

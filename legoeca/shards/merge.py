@@ -18,6 +18,7 @@ from pathlib import Path
 
 import h5py
 
+from ..configdiff import differing_keys
 from ..errors import UserError
 from .manifest import Manifest, ShardEntry, read_manifest
 from .schema import MANIFEST, SCHEMA_VERSION, TEMP_SUFFIX
@@ -40,8 +41,7 @@ def _check_same_run(first: tuple[Path, Manifest], other: tuple[Path, Manifest]) 
         )
     if m.seed != m0.seed:
         raise UserError(f"{p} was made with seed {m.seed}, {p0} with seed {m0.seed}")
-    a, b = _content(m0), _content(m)
-    diff = sorted(k for k in set(a) | set(b) if a.get(k) != b.get(k))
+    diff = differing_keys(_content(m0), _content(m))
     if diff:
         raise UserError(f"{p} was made with another config than {p0} ({', '.join(diff)} differ)")
     if m.shards_total != m0.shards_total:

@@ -1,4 +1,5 @@
-"""A torch `Dataset` over generated shards (the only legoeca module that imports torch).
+"""A torch `Dataset` over generated shards (with `legoeca.nets`, the only legoeca code that
+imports torch).
 
 HDF5 handles are opened lazily, per process: a DataLoader worker never inherits an open file
 from its parent (h5py handles must not cross a fork), and each worker keeps its own.

@@ -157,12 +157,15 @@ def generate_command(config: dict) -> str | None:
             noise=NoiseConfig.parse(noise_text(content["noise"])),
             manual=manual,
             assembler=content["assembler"],
+            assembler_options=content.get("assembler_options", {}),
             part_crop=content["part_crop"],
         )
     except (UserError, ValueError, KeyError):
         return None
     if rebuilt.content_dict() != content:
         return None
+    for key, value in content.get("assembler_options", {}).items():
+        args += ["-o", f"{key}={value}"]
     return shlex.join(args) + " --out DIR"
 
 

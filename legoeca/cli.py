@@ -177,6 +177,14 @@ def render_manual(seed: int, out: Path, size: int, backend: str | None) -> None:
     help="'default', module:attr or an entry point (factory(env) -> Assembler).",
 )
 @click.option(
+    "-o",
+    "--option",
+    "assembler_options",
+    multiple=True,
+    metavar="KEY=VALUE",
+    help="An option the assembler declares (repeatable; docs/BENCHMARK.md, Options).",
+)
+@click.option(
     "--image-size",
     type=click.IntRange(64, 4096),
     default=512,
@@ -239,6 +247,7 @@ def generate(
     shard_size: int,
     noise_text: str,
     assembler: str,
+    assembler_options: tuple[str, ...],
     image_size: int,
     part_crop: int,
     steps_text: str | None,
@@ -255,7 +264,10 @@ def generate(
     from .generate import GenerateConfig, ManualFailed, default_workers, parse_steps, run_generate
     from .manual import ManualConfig
     from .noise import NoiseConfig
+    from .plugins import ASSEMBLERS, check_options, find, parse_pairs
 
+    given_options = parse_pairs(assembler_options)
+    checked = check_options(ASSEMBLERS, assembler, find(ASSEMBLERS, assembler), given_options)
     chosen = get_preset(preset) if preset else None
     if chosen is not None:
         # the preset's values, unless given on the command line
@@ -275,6 +287,7 @@ def generate(
         noise=NoiseConfig.parse(noise_text),
         manual=manual,
         assembler=assembler,
+        assembler_options=checked,
         part_crop=part_crop,
         workers=default_workers() if workers is None else workers,
         backend=backend,

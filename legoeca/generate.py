@@ -66,6 +66,8 @@ class GenerateConfig:
     splits: tuple[float, float, float] = DEFAULT_SPLITS  # train / val / test, by manual
     part_crop: int = 128  # side of each part image, pixels
     assembler: str = "default"  # a plug-in spec (legoeca.plugins): name, module:attr, entry point
+    #: the assembler's declared options (`-o KEY=VALUE`), checked by the CLI
+    assembler_options: dict = field(default_factory=dict)
     workers: int = 1
     backend: str | None = None  # offscreen GL backend; None = automatic
 
@@ -104,6 +106,8 @@ class GenerateConfig:
         d["manual"] = asdict(self.manual)
         d["manual"]["parts_per_step"] = list(self.manual.parts_per_step)
         d["splits"] = list(self.splits)
+        if not d["assembler_options"]:  # absent when none: older datasets still match
+            del d["assembler_options"]
         return d
 
     def content_dict(self) -> dict:
@@ -136,7 +140,12 @@ class ManualFailed(RuntimeError):
 def open_worker(config: GenerateConfig) -> contextlib.AbstractContextManager[Tools]:
     """The tools of one generation process: a renderer sized for the manual images and the
     configured assembler, closed after."""
-    return open_tools(config.manual.image_size, config.assembler, backend=config.backend)
+    return open_tools(
+        config.manual.image_size,
+        config.assembler,
+        backend=config.backend,
+        options=config.assembler_options,
+    )
 
 
 # ---------------------------------------------------------------------- one manual

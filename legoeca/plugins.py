@@ -83,7 +83,10 @@ class Option:
         kind = "|".join(self.choices) or getattr(self.type, "__name__", "value")
         if self.bounds is not None:
             kind += f" {self.bounds[0]:g}-{self.bounds[1]:g}"
-        default = "required" if self.required else f"default {self.default}"
+        if self.required:
+            default = "required"
+        else:
+            default = "optional" if self.default is None else f"default {self.default}"
         return f"{self.name}={kind} ({default}): {self.help}"
 
 

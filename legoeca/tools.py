@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import contextlib
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -63,11 +63,13 @@ def open_tools(
     assembler: Any = "default",
     backend: str | None = None,
     renderer_factory: Callable[[int], Any] | None = None,
+    options: Mapping[str, Any] | None = None,
 ) -> Iterator[Tools]:
     """A renderer of ``image_size`` pixels and the assembler built on it (a spec, factory or
-    instance, see :mod:`legoeca.plugins`); both closed after, the assembler first."""
+    instance, see :mod:`legoeca.plugins`, with its checked ``options``); both closed after,
+    the assembler first."""
     with open_renderer(image_size, backend, renderer_factory) as renderer:
         catalog = default_catalog()
-        env = PluginEnv(renderer, catalog, image_size)
+        env = PluginEnv(renderer, catalog, image_size, dict(options or {}))
         with closing(build(ASSEMBLERS, assembler, env)) as built:
             yield Tools(catalog, renderer, built, image_size)

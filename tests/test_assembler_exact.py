@@ -160,7 +160,7 @@ def test_score_maps_equal_the_numpy_passes_bit_for_bit(levels):
     image[10:50, 50:100] = (30, 90, 200)
     image = np.clip(image + rng.normal(0, 25, image.shape), 0, 255).round().astype(np.uint8)
     depth = np.where(before[..., 0] < 255, 500.0, 0.0).astype(np.float32)
-    ev = Evidence.build(image, Before.of(before, depth, (w, h)), 0.0, 40, 24, None, 12, 8)
+    ev = Evidence.build(image, Before.of(before, depth, (w, h)), 0.0, 40, 24, 8)
     r0, r1, c0, c1 = ev.roi
     assert r1 - r0 > 20 and c1 - c0 > 20
     for color in (1, 4, 14, 71):

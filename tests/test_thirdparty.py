@@ -1,6 +1,7 @@
-"""A third-party corrector and trainer, each with options of its own, end to end through the
-benchmark's CLI: the options are checked against their declarations (one line naming the
-plug-in and the option), reach the plug-in, and are recorded; `list` shows SCANet's."""
+"""A third-party corrector, trainer and assembler, each with options of its own, end to end
+through both CLIs (`legoeca-bench run` / `train`, `legoeca generate`): the options are checked
+against their declarations (one line naming the plug-in and the option), reach the plug-in,
+and are recorded; `list` shows SCANet's."""
 
 from __future__ import annotations
 
@@ -9,6 +10,7 @@ import json
 from click.testing import CliRunner
 
 from benchmark.cli import main
+from legoeca.assembly import Pose
 
 TINY = ["--manuals", "1", "--min-steps", "2", "--max-steps", "2", "--image-size", "64"]
 TINY += ["--points-per-part", "5", "--pictures", "0", "--no-progress"]
@@ -71,3 +73,41 @@ def test_list_shows_each_plugins_options():
     assert "-o policy=paper|seat-position|seat-check|seats" in res.output
     assert "-o checkpoint=Path (required)" in res.output  # scanet's tune step
     assert "trainers (legoeca-bench train MODEL [STEP]" in res.output
+
+
+def test_a_third_party_assembler_gets_its_options_in_generate(tmp_path):
+    from legoeca.cli import main as legoeca_main
+    from legoeca.shards.manifest import read_manifest
+    from legoeca.shards.reader import open_dataset
+
+    out = tmp_path / "data"
+    args = ["generate", "--out", str(out), "--manuals", "1", "--shard-size", "1", "--workers"]
+    args += ["1", "--steps", "2-2", "--part-crop", "8", "--noise", "gaussian:copies=1"]
+    args += ["--image-size", "64", "--no-progress", "--assembler", "thirdparty:Corner"]
+    res = CliRunner().invoke(legoeca_main, [*args, "-o", "x=2.5", "-o", "yaw=3"])
+    assert res.exit_code == 0, res.output
+    assert read_manifest(out).config["assembler_options"] == {"x": 2.5, "yaw": 3}
+    poses = {p for ex in open_dataset(out).examples() for p in ex.predicted}
+    assert poses == {Pose(2.5, 0, 0, 3)}  # the options reached the assembler
+    res = CliRunner().invoke(legoeca_main, [*args, "-o", "yaw=4"])
+    assert res.exit_code == 2
+    assert res.output.strip() == (
+        "Error: --assembler 'thirdparty:Corner': option 'yaw': '4' is not in 0-3"
+    )
+
+
+def test_trainers_are_found_by_entry_point_too(monkeypatch, tmp_path):
+    import importlib.metadata
+
+    from benchmark.trainers import TRAINERS
+
+    eps = {TRAINERS.group: [importlib.metadata.EntryPoint("counting", "thirdparty:TRAINER", "")]}
+    monkeypatch.setattr(importlib.metadata, "entry_points", lambda group=None: eps.get(group, []))
+    out = tmp_path / "fit"
+    res = CliRunner().invoke(
+        main, ["train", "counting", "--data", str(tmp_path), "--out", str(out)]
+    )
+    assert res.exit_code == 0, res.output
+    assert json.loads((out / "model.json").read_text())["rate"] == 0.1  # the declared default
+    listing = CliRunner().invoke(main, ["list"]).output
+    assert "counting" in listing and "-o rate=float 0-1 (default 0.1): learning rate" in listing

@@ -48,3 +48,19 @@ TRAINER = Trainer(
         )
     },
 )
+
+
+class Corner:
+    """An assembler that puts every part at (`x`, 0, 0) with yaw `yaw` (cheap, labels vary)."""
+
+    OPTIONS = (
+        Option("x", float, default=0.0, bounds=(-20, 20), help="studs along x"),
+        Option("yaw", int, default=0, bounds=(0, 3), help="quarter turns"),
+    )
+    name = "corner"
+
+    def __init__(self, env) -> None:
+        self.o = option_values(self.OPTIONS, env.options)
+
+    def assemble(self, step):
+        return [Pose(self.o["x"], 0, 0, self.o["yaw"]) for _ in step.parts]

@@ -34,14 +34,9 @@ class DefaultAssemblerConfig:
     blur: float = 0.0  # Gaussian blur sigma (px) of both images before comparing
     tau_color: float = 40.0  # colour-match width, 0..255 RGB distance
     tau_change: float = 24.0  # change-detection width, 0..255 RGB distance
-    edge_sigma: float = 1.0  # px, Laplacian-of-Gaussian scale of the line detector
-    tau_edge: float = 12.0  # line-response width (luma units per px^2)
-    edge_weight: float = 0.0  # weight of an edge sample against a surface sample
     roi_margin: int = 48  # px (per 512) evaluated around the changed pixels
     depth_tol: float = 6.0  # LDU a point may lie behind the shape so far and still show
     max_checks: int = 64  # validity checks per part before falling back
-    refine_rounds: int = 0  # coordinate-descent rounds on the joint score (0: greedy only)
-    refine_top: int = 8  # valid alternatives tried per part and round
     ground_radius: int = 20  # half studs searched around the evidence on an empty shape
 
 
@@ -54,7 +49,6 @@ class _Step:
     proj: Projection
     maps: dict[int, np.ndarray]  # LDraw colour -> evidence (levels, padded h * w) in -1..1
     partial: frozenset[int]  # colours whose maps hold only the levels their parts' points read
-    lines: np.ndarray | None  # (1, padded h * w) line evidence in -1..1 (if edge_weight)
     depth: np.ndarray  # (h + 2, w + 2) eye distance of the shape before, padded with 0
 
 
@@ -90,11 +84,7 @@ class DefaultAssembler:
     # -- the protocol ---------------------------------------------------------------------------
     def assemble(self, step: StepInput) -> list[Pose]:
         """One pose per entry of `step.parts`, in that order."""
-        ctx = self._context(step)
-        refine = len(step.parts) > 1 and self.config.refine_rounds > 0
-        rows, valid = self._greedy(ctx, keep_maps=refine)
-        if refine:
-            rows = self._refine(ctx, rows, valid)
+        rows = self._greedy(self._context(step))
         return [Pose.from_half(*(int(v) for v in r)) for r in rows]
 
     # -- search ---------------------------------------------------------------------------------
@@ -112,8 +102,6 @@ class DefaultAssembler:
             cfg.blur,
             cfg.tau_color,
             cfg.tau_change,
-            cfg.edge_sigma if cfg.edge_weight else None,
-            cfg.tau_edge,
             round(cfg.roi_margin * work_cam.width / 512),
         )
         colors = sorted({p.color for p in step.parts})
@@ -123,9 +111,8 @@ class DefaultAssembler:
         maps = {
             c: ev.score_maps(c, self._levels(step, c) if c in partial else None) for c in colors
         }
-        lines = None if ev.edges is None else pad(ev.edges[None], -1.0)
         depth = pad(ev.depth, 0.0).reshape(ev.depth.shape[0] + 2, -1)
-        return _Step(step, ev, Projection.of(work_cam), maps, partial, lines, depth)
+        return _Step(step, ev, Projection.of(work_cam), maps, partial, depth)
 
     def _levels(self, step: StepInput, color: int) -> list[int]:
         """The evidence levels the templates of the step's parts of this colour read."""
@@ -136,18 +123,15 @@ class DefaultAssembler:
                 used.update(np.unique(self._template(part, yaw, step.camera)[1]).tolist())
         return sorted(used)
 
-    def _greedy(self, ctx: _Step, keep_maps: bool) -> tuple[list[np.ndarray], list[bool]]:
+    def _greedy(self, ctx: _Step) -> list[np.ndarray]:
         """Place parts one at a time, the best-scoring part type first; a placed part's pixels
-        stop counting for later parts of its colour. `keep_maps`: leave `ctx.maps` as they
-        are (the refinement reads them after); otherwise the tables are changed in place."""
+        stop counting for later parts of its colour (its colour's table changes in place)."""
         parts = ctx.step.parts
-        maps = dict(ctx.maps)  # if kept, a colour's table is copied before a part changes it
-        copied: set[int] = set() if keep_maps else set(maps)
+        maps = ctx.maps
         hits: dict[int, list[np.ndarray]] = {c: [] for c in maps}
         depth = ctx.depth.copy()
         shape = ctx.step.shape.copy()
         rows: list[np.ndarray | None] = [None] * len(parts)
-        valid = [False] * len(parts)
         remaining = list(range(len(parts)))
         while remaining:
             groups = sorted({(parts[i].part_id, parts[i].color) for i in remaining})
@@ -157,90 +141,15 @@ class DefaultAssembler:
                 row, ok, score = self._first_valid(shape, pid, cands)
                 if best is None or (ok, score) > (best[1], best[2]):
                     best = (row, ok, score, pid, col)
-            row, ok, _, pid, col = best
+            row, _, _, pid, col = best
             i = next(j for j in remaining if (parts[j].part_id, parts[j].color) == (pid, col))
-            rows[i], valid[i] = row, ok
+            rows[i] = row
             remaining.remove(i)
             fp = self._footprint(ctx, pid, row, maps[col], depth)
             later = any(parts[j].color == col for j in remaining)
-            if later and col not in copied:
-                maps[col] = maps[col].copy()
-                copied.add(col)
             hits[col].append(_explain(maps[col] if later else None, fp, depth))
             shape.add(Placement(pid, _pose(row), col), check=False)
-        return [r for r in rows if r is not None], valid
-
-    def _refine(self, ctx: _Step, rows: list[np.ndarray], valid: list[bool]) -> list[np.ndarray]:
-        """Coordinate descent on the joint score: re-seat one part at a time among its best
-        candidates given the others, keeping a change only if the whole step scores higher."""
-        cfg, parts = self.config, ctx.step.parts
-        rows = [r.copy() for r in rows]
-        best = self._joint(ctx, rows)
-        for _ in range(cfg.refine_rounds):
-            changed = False
-            for i in range(len(parts)):
-                others = [
-                    Placement(parts[j].part_id, _pose(rows[j]), parts[j].color)
-                    for j in range(len(parts))
-                    if j != i
-                ]
-                shape = ctx.step.shape.copy()
-                depth = ctx.depth.copy()
-                for o in others:
-                    shape.add(o, check=False)
-                    fp = self._footprint(
-                        ctx,
-                        o.part_id,
-                        np.array([*o.pose.half, o.pose.yaw]),
-                        ctx.maps[o.color],
-                        depth,
-                    )
-                    _explain(None, fp, depth)
-                col = parts[i].color
-                cands = self._candidates(ctx, shape, parts[i].part_id, ctx.maps[col], depth, col)
-                for row in self._valid_rows(shape, parts[i].part_id, cands, cfg.refine_top):
-                    if np.array_equal(row, rows[i]):
-                        continue
-                    trial = rows[:i] + [row] + rows[i + 1 :]
-                    score = self._joint(ctx, trial)
-                    if score > best + 1e-6 and self._sequential(ctx, trial):
-                        rows, best, changed = trial, score, True
-            if not changed:
-                break
-        return rows
-
-    def _joint(self, ctx: _Step, rows: list[np.ndarray]) -> float:
-        """Evidence summed over the pixels the step's parts cover, each pixel counted once for
-        the part nearest the eye there (the way the image shows them)."""
-        fps = [
-            self._footprint(ctx, sp.part_id, row, ctx.maps[sp.color], ctx.depth)
-            for sp, row in zip(ctx.step.parts, rows, strict=True)
-        ]
-        flat = np.concatenate([fp.pixels for fp in fps])
-        if not len(flat):
-            return 0.0
-        depth = np.concatenate([fp.depth for fp in fps])
-        values = np.concatenate([fp.values for fp in fps])
-        order = np.lexsort((depth, flat))
-        flat, values = flat[order], values[order]
-        first = np.ones(len(flat), bool)
-        first[1:] = flat[1:] != flat[:-1]
-        return float(values[first].sum())
-
-    def _sequential(self, ctx: _Step, rows: list[np.ndarray]) -> bool:
-        """Whether the poses can be added one by one, in some order, each valid when added."""
-        shape = ctx.step.shape.copy()
-        todo = list(range(len(rows)))
-        while todo:
-            for i in todo:
-                pid = ctx.step.parts[i].part_id
-                if shape.check(pid, _pose(rows[i])) is None:
-                    shape.add(Placement(pid, _pose(rows[i]), ctx.step.parts[i].color), check=False)
-                    todo.remove(i)
-                    break
-            else:
-                return False
-        return True
+        return [r for r in rows if r is not None]
 
     # -- internals ------------------------------------------------------------------------------
     def _renderer_for(self, cam: Camera):
@@ -326,16 +235,6 @@ class DefaultAssembler:
                 scores[sel] = score_points(
                     t.points, levels, poses[sel], evidence, depth, ctx.proj, cfg.depth_tol
                 )
-                if cfg.edge_weight:
-                    scores[sel] += cfg.edge_weight * score_points(
-                        t.edges,
-                        np.zeros(len(t.edges), np.int64),
-                        poses[sel],
-                        ctx.lines,
-                        depth,
-                        ctx.proj,
-                        cfg.depth_tol,
-                    )
         key_depth = ctx.proj.depth(poses[:, :3] * HALF_UNITS_LDU + np.array(part.keypoint))
         # best score, then most votes, then nearer the eye, then the pose itself (determinism)
         order = np.lexsort(
@@ -352,18 +251,6 @@ class DefaultAssembler:
             if shape.check(part_id, _pose(poses[k])) is None:
                 return poses[k], True, float(scores[k])
         return poses[0], False, float(scores[0])
-
-    def _valid_rows(
-        self, shape: Assembly, part_id: str, cands: tuple[np.ndarray, np.ndarray], n: int
-    ) -> list[np.ndarray]:
-        """Up to `n` valid candidates, best first (among the first `max_checks`)."""
-        out = []
-        for row in cands[0][: self.config.max_checks]:
-            if shape.check(part_id, _pose(row)) is None:
-                out.append(row)
-                if len(out) == n:
-                    break
-        return out
 
 
 def _pose(row: np.ndarray) -> Pose:

@@ -14,7 +14,6 @@ from dataclasses import dataclass, field
 import numba
 import numpy as np
 from PIL import Image
-from scipy.ndimage import gaussian_laplace
 
 from ..colors import rgb
 from .blur import gaussian_blur
@@ -101,7 +100,6 @@ class Evidence:
     before_fg: np.ndarray  # (h, w) float32: 1 where the shape before covers the pixel
     depth: np.ndarray  # (h, w) float32 eye distance of the shape before (0 background)
     changed: np.ndarray  # (h, w) float32 in 0..1
-    edges: np.ndarray | None  # (h, w) float32 in -1..1: +1 on drawn lines (None: not asked)
     tau_color: float
     roi: tuple[int, int, int, int]  # rows r0:r1, cols c0:c1 around the changed pixels
     _terms: tuple | None = field(default=None, repr=False, compare=False)
@@ -114,20 +112,11 @@ class Evidence:
         blur: float,
         tau_color: float,
         tau_change: float,
-        edge_sigma: float | None,
-        tau_edge: float,
         roi_margin: int,
     ) -> Evidence:
-        """Resample the image to the size of `before`, blur both, and measure the change and,
-        unless `edge_sigma` is None, the line response (|Laplacian of Gaussian| of the luma, as
-        MEPNet's edge input)."""
+        """Resample the image to the size of `before`, blur both, and measure the change."""
         h, w = before.depth.shape
         img = resample(image, w, h)
-        edges = None
-        if edge_sigma is not None:
-            log = np.abs(gaussian_laplace(img @ LUMA, edge_sigma, mode="nearest"))
-            edges = 1.0 - 2.0 * np.exp(-(log * log) / np.float32(2.0 * tau_edge * tau_edge))
-            edges = edges.astype(np.float32)
         # noise adaptation: blur more and widen the matches the noisier the image looks
         whole = before.whole and image.dtype == np.uint8 and image.shape[:2] == (h, w)
         sigma = noise_sigma(img, before.color, before.back, before.mid, whole)
@@ -149,7 +138,6 @@ class Evidence:
             before.fg,
             depth,
             changed.astype(np.float32),
-            edges,
             tau_color,
             _roi(changed > 0.5, roi_margin),
         )

@@ -20,7 +20,6 @@ from ..parts import Part
 from ..parts.geometry import HALF, PLATE_HEIGHT
 
 SPACING_LDU = 3.0  # grid step of the surface samples in the image plane
-EDGE_SPACING_LDU = 3.0  # about one line sample per this many LDU of line
 WHITE = 15  # LDraw colour the templates are drawn in
 LINE_BELOW = 0.4  # brightness under which a template pixel is a drawn line (shading >= 0.5)
 HALF_UNITS_LDU = np.array([HALF, PLATE_HEIGHT, HALF])  # (half stud, plate, half stud) in LDU
@@ -55,14 +54,13 @@ class Template:
 
     `points` lie on its visible surface on a regular grid of the image plane (anchored at the
     pose origin, so yaws that share a body share its samples), with `shade` the brightness
-    the manual gives each (0..1, the part drawn in white); `edges` lie on its drawn lines.
+    the manual gives each (0..1, the part drawn in white).
     """
 
     part_id: str
     yaw: int
     points: np.ndarray  # (N, 3)
     shade: np.ndarray  # (N,) float32
-    edges: np.ndarray  # (M, 3)
 
 
 def render_template(part: Part, yaw: int, camera: Camera, renderer) -> Template:
@@ -96,14 +94,11 @@ def render_template(part: Part, yaw: int, camera: Camera, renderer) -> Template:
     stride = max(1, int(round(SPACING_LDU / ldu_px)))
     grid = (dr % stride == 0) & (dc % stride == 0)
     surf = fg & ~line & grid
-    edge_grid = (dr * 7 + dc * 13) % max(1, int(round(EDGE_SPACING_LDU / ldu_px))) == 0
-    edge = line & edge_grid
     return Template(
         part.id,
         yaw,
         _back_project(cam, res.depth, surf),
         np.clip(value[surf], 0.0, 1.0),
-        _back_project(cam, res.depth, edge),
     )
 
 

@@ -328,7 +328,7 @@ def train(
     from legoeca.plugins import parse_pairs
 
     chosen, label = trainer_step(model, step)
-    options = step_options(model, chosen, label, parse_pairs(plugin_options, BenchError))
+    options = step_options(chosen, label, parse_pairs(plugin_options, BenchError))
     pool = ExecutorConfig(executor, workers, scheduler)
     job = TrainJob(data, out, seed, resume, pool, progress, options, _say)
     click.echo(chosen.run(job))

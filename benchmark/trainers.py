@@ -98,7 +98,7 @@ def trainer_step(spec: str, step: str | None) -> tuple[TrainStep, str]:
     return trainer.steps[name], f"{spec} {name}"
 
 
-def step_options(spec: str, step: TrainStep, label: str, given: dict[str, str]) -> dict:
+def step_options(step: TrainStep, label: str, given: dict[str, str]) -> dict:
     """A step's ``-o`` options checked against its declaration (one line naming the option)."""
     return plugins.check_options(TRAINERS, label, step, given)
 

@@ -111,3 +111,20 @@ def test_trainers_are_found_by_entry_point_too(monkeypatch, tmp_path):
     assert json.loads((out / "model.json").read_text())["rate"] == 0.1  # the declared default
     listing = CliRunner().invoke(main, ["list"]).output
     assert "counting" in listing and "-o rate=float 0-1 (default 0.1): learning rate" in listing
+
+
+def test_the_core_names_no_model():
+    """The core CLI and loop import and name no model; listing the plug-ins imports no torch."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    for name in ("cli.py", "runner.py", "setwise.py"):
+        assert "scanet" not in (root / "benchmark" / name).read_text().lower(), name
+    code = (
+        "import sys; from click.testing import CliRunner; from benchmark.cli import main; "
+        "assert CliRunner().invoke(main, ['list']).exit_code == 0; print('torch' in sys.modules)"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "False"

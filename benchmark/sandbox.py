@@ -260,7 +260,19 @@ class SandboxedCorrector:
                 f"corrector {self.spec!r} went past its CPU-time limit of {self.cpu_s:g} s "
                 f"{doing} (legoeca-bench run --cpu-limit); stopped it"
             )
-        return BenchError(f"corrector {self.spec!r} stopped {doing}: {_describe_exit(code)}")
+        hint = ""
+        if code is not None and code in (
+            -signal.SIGSEGV,
+            128 + signal.SIGSEGV,
+            -signal.SIGABRT,
+            128 + signal.SIGABRT,
+        ):
+            # C code that finds no memory often crashes instead of raising MemoryError
+            hint = (
+                f" (if it ran out of its memory limit of {self.memory_gib:g} GiB: "
+                "legoeca-bench run --memory-limit)"
+            )
+        return BenchError(f"corrector {self.spec!r} stopped {doing}: {_describe_exit(code)}{hint}")
 
 
 def child_environment(hidden: Sequence[str] = ()) -> dict[str, str]:

@@ -61,3 +61,13 @@ def test_the_run_stops_in_one_line_and_keeps_its_folder(tmp_path):
     assert lines[-1].startswith("Error: corrector 'hogs:Spinner' went past its CPU-time limit")
     assert "Traceback" not in res.output
     assert (out / "earlier.txt").read_text() == "kept"
+
+
+def test_a_crash_names_the_memory_limit_as_a_likely_cause():
+    """C code that finds no memory often segfaults instead of raising: the line says so."""
+    from test_sandbox import step_views
+
+    view = step_views(frozenset())[0][2]  # step 2: the Crasher segfaults
+    crasher = SandboxedCorrector("cheaters:Crasher", 64, memory_gib=3.0)
+    with pytest.raises(BenchError, match=r"SIGSEGV\) \(if it ran out of its memory limit of 3 GiB"):
+        crasher.correct(view)

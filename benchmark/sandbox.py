@@ -348,7 +348,7 @@ def _child_main(fd: int) -> None:
     if boot["namespaces"]:
         from benchmark.seal import seal
 
-        sandbox, detail = seal(boot["hidden"], fd, workdir)
+        sandbox, detail = seal(boot["hidden"], fd, workdir, boot["memory_bytes"])
     limits = _Limits(boot["memory_bytes"], boot["cpu_s"], boot["spec"])
     limits.apply()
     os.chdir(workdir)

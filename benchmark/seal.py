@@ -22,7 +22,7 @@ _SYS_MOUNT_SETATTR, _AT_FDCWD, _AT_RECURSIVE, _MOUNT_ATTR_RDONLY = 442, -100, 0x
 _PR_SET_PDEATHSIG, _PR_SET_DUMPABLE, _PR_SET_NO_NEW_PRIVS = 1, 4, 38
 
 
-def seal(hidden: Sequence[str], keep_fd: int, workdir: str) -> tuple[str, str]:
+def seal(hidden: Sequence[str], keep_fd: int, workdir: str, tmpfs_bytes: int) -> tuple[str, str]:
     """Enter the namespaces and drop privileges; returns (sandbox, detail) in the server.
 
     Forks twice: the first process waits outside the new pid namespace, the second is its
@@ -49,7 +49,7 @@ def seal(hidden: Sequence[str], keep_fd: int, workdir: str) -> tuple[str, str]:
     _fork_and_wait(keep_fd, libc)  # returns in the new namespace's pid 1
     if not failure:
         try:
-            _mount_files(libc, hidden, workdir)
+            _mount_files(libc, hidden, workdir, tmpfs_bytes)
         except OSError as exc:
             failure = str(exc)
     _fork_and_wait(keep_fd, libc)  # pid 1 reaps; the server goes on
@@ -62,8 +62,9 @@ def seal(hidden: Sequence[str], keep_fd: int, workdir: str) -> tuple[str, str]:
     return "namespaces", "mount, pid, network and IPC namespaces; hidden paths covered"
 
 
-def _mount_files(libc: Any, hidden: Sequence[str], workdir: str) -> None:
-    """The child's view of the file system (see :func:`_seal`)."""
+def _mount_files(libc: Any, hidden: Sequence[str], workdir: str, tmpfs_bytes: int) -> None:
+    """The child's view of the file system (see :func:`seal`)."""
+    size = f"size={tmpfs_bytes}".encode()  # each tmpfs folder holds at most the memory limit
     _readonly_tree(libc, "/")
     safe = _MS_NOSUID | _MS_NODEV | _MS_NOEXEC
     if libc.mount(b"proc", b"/proc", b"proc", safe, b"subset=pid") != 0:
@@ -71,10 +72,12 @@ def _mount_files(libc: Any, hidden: Sequence[str], workdir: str) -> None:
     for path in [*hidden, "/run"]:
         _hide(libc, path)
     _check(
-        libc.mount(b"tmpfs", workdir.encode(), b"tmpfs", _MS_NOSUID | _MS_NODEV, b"mode=0700"),
+        libc.mount(
+            b"tmpfs", workdir.encode(), b"tmpfs", _MS_NOSUID | _MS_NODEV, size + b",mode=0700"
+        ),
         "mount the working folder",
     )
-    _fresh_dev(libc, workdir)
+    _fresh_dev(libc, workdir, size)
 
 
 def _readonly_tree(libc: Any, path: str) -> None:
@@ -86,7 +89,7 @@ def _readonly_tree(libc: Any, path: str) -> None:
     _check(result, "read-only file system")
 
 
-def _fresh_dev(libc: Any, workdir: str) -> None:
+def _fresh_dev(libc: Any, workdir: str, size: bytes) -> None:
     """Replace /dev by a tmpfs holding only the harmless nodes and the GPU ones (no disks)."""
     stage = os.path.join(workdir, ".dev")
     os.mkdir(stage)
@@ -110,7 +113,10 @@ def _fresh_dev(libc: Any, workdir: str) -> None:
     os.symlink("/proc/self/fd/2", os.path.join(stage, "stderr"))
     os.mkdir(os.path.join(stage, "shm"))
     shm = os.path.join(stage, "shm").encode()
-    _check(libc.mount(b"tmpfs", shm, b"tmpfs", _MS_NOSUID | _MS_NODEV, b"mode=1777"), "/dev/shm")
+    _check(
+        libc.mount(b"tmpfs", shm, b"tmpfs", _MS_NOSUID | _MS_NODEV, size + b",mode=1777"),
+        "/dev/shm",
+    )
     _check(libc.mount(stage.encode(), b"/dev", None, _MS_MOVE, None), "move /dev")
     os.rmdir(stage)
 

@@ -29,3 +29,23 @@ class Spinner:
         n = 0
         while True:
             n += 1
+
+
+class ShmFiller:
+    """Fills /dev/shm (a tmpfs: memory) 64 MiB at a time; says how far it got."""
+
+    name = "shm-filler"
+
+    def __init__(self, env) -> None:
+        pass
+
+    def correct(self, view):
+        chunk, written = b"\x01" * (64 * 2**20), 0
+        try:
+            with open("/dev/shm/fill", "wb") as f:
+                while True:
+                    f.write(chunk)
+                    f.flush()
+                    written += len(chunk)
+        except OSError as exc:
+            raise RuntimeError(f"full after {written // 2**20} MiB ({exc.strerror})") from None

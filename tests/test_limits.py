@@ -71,3 +71,15 @@ def test_a_crash_names_the_memory_limit_as_a_likely_cause():
     crasher = SandboxedCorrector("cheaters:Crasher", 64, memory_gib=3.0)
     with pytest.raises(BenchError, match=r"SIGSEGV\) \(if it ran out of its memory limit of 3 GiB"):
         crasher.correct(view)
+
+
+def test_the_sealed_tmpfs_folders_hold_at_most_the_memory_limit(view):
+    """Memory held as files in /dev/shm or the working folder (tmpfs) is bounded too."""
+    filler = SandboxedCorrector("hogs:ShmFiller", 64, memory_gib=0.5)
+    if filler.sandbox != "namespaces":
+        filler.close()
+        pytest.skip("no namespaces here: /dev/shm is the machine's")
+    with pytest.raises(BenchError, match=r"raised RuntimeError: full after (\d+) MiB") as err:
+        filler.correct(view)
+    filler.close()
+    assert int(err.value.args[0].split("full after ")[1].split()[0]) <= 512

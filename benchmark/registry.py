@@ -8,6 +8,8 @@ process), and a run gets its corrector from :func:`benchmark.runner.open_correct
 
 from __future__ import annotations
 
+import contextlib
+from collections.abc import Iterator, Mapping
 from typing import Any
 
 from benchmark.correctors.base import OPTIONAL_INPUTS, Corrector, CorrectorEnv
@@ -37,8 +39,8 @@ CORRECTORS = Kind(
             "training-free: renders each part and its alternatives, keeps the best image fit",
         ),
         "scanet": Builtin(
-            "benchmark.scanet.corrector:ScanetCorrector",
-            "the paper's learned corrector; needs --checkpoint RUN/best.pt (legoeca-bench train)",
+            "benchmark.scanet.plugin:scanet_corrector",
+            "the paper's learned corrector (shipped weights, or -o checkpoint=RUN/best.pt)",
         ),
     },
     BenchError,
@@ -53,11 +55,10 @@ def describe() -> list[tuple[str, str]]:
     return plugins.describe(CORRECTORS)
 
 
-def resolve_options(factory: Any, options: dict) -> dict:
-    """A corrector's options with its own defaults filled in, in the harness, before the run
-    (so results.json records them): the factory's ``resolve_options(options)`` if it has one."""
-    hook = getattr(factory, "resolve_options", None)
-    return dict(hook(options)) if callable(hook) else dict(options)
+def corrector_options(spec: str, given: dict[str, str]) -> dict:
+    """The ``-o KEY=VALUE`` options of corrector ``spec`` checked against its declaration and
+    resolved by its hook, in the harness, before the run (so results.json records them)."""
+    return plugins.check_options(CORRECTORS, spec, plugins.find(CORRECTORS, spec), given)
 
 
 def build_corrector(spec: Any, env: CorrectorEnv) -> Corrector:
@@ -74,3 +75,24 @@ def build_corrector(spec: Any, env: CorrectorEnv) -> Corrector:
             f"corrector {label!r} needs {sorted(unknown)}, not among {sorted(OPTIONAL_INPUTS)}"
         )
     return corrector
+
+
+@contextlib.contextmanager
+def open_built_corrector(
+    spec: Any,
+    image_size: int,
+    options: Mapping[str, Any],
+    backend: str | None = None,
+    renderer_factory: Any = None,
+) -> Iterator[tuple[Corrector, Any]]:
+    """A corrector built here on a renderer of its own (one that never drew the ground
+    truth) and the catalog it was given; both closed after. The sandbox's child and the
+    in-process run build it this one way."""
+    from legoeca.parts import default_catalog
+    from legoeca.tools import closing, open_renderer
+
+    with open_renderer(image_size, backend, renderer_factory) as renderer:
+        catalog = default_catalog()
+        env = CorrectorEnv(renderer, catalog, image_size, dict(options))
+        with closing(build_corrector(spec, env)) as corrector:
+            yield corrector, catalog

@@ -20,6 +20,7 @@ from pathlib import Path
 
 import h5py
 
+from .assembly import STATUSES
 from .errors import UserError
 from .seeds import SPLITS
 from .shards.manifest import Manifest
@@ -156,12 +157,15 @@ def generate_command(config: dict) -> str | None:
             noise=NoiseConfig.parse(noise_text(content["noise"])),
             manual=manual,
             assembler=content["assembler"],
+            assembler_options=content.get("assembler_options", {}),
             part_crop=content["part_crop"],
         )
     except (UserError, ValueError, KeyError):
         return None
     if rebuilt.content_dict() != content:
         return None
+    for key, value in content.get("assembler_options", {}).items():
+        args += ["-o", f"{key}={value}"]
     return shlex.join(args) + " --out DIR"
 
 
@@ -310,8 +314,7 @@ def readme(facts: dict) -> str:
         f"{len(facts['shards'])} shards; {t['all_correct']:,} examples have every part correct. "
         "Part statuses: "
         + ", ".join(
-            f"{s} {100 * facts['statuses'].get(s, 0) / parts_total:.1f} %"
-            for s in ("correct", "position", "rotation", "both")
+            f"{s} {100 * facts['statuses'].get(s, 0) / parts_total:.1f} %" for s in STATUSES
         )
         + ".",
         "",
@@ -374,11 +377,7 @@ def _stats_section(stats: dict) -> list[str]:
         "## Figures (`legoeca stats --card`)",
         "",
         f"{stats['examples']:,} examples, {stats['parts_per_step']['mean']:.2f} parts per step; "
-        "status share: "
-        + ", ".join(
-            f"{s} {100 * share[s]:.1f} %" for s in ("correct", "position", "rotation", "both")
-        )
-        + ".",
+        "status share: " + ", ".join(f"{s} {100 * share[s]:.1f} %" for s in STATUSES) + ".",
         "",
     ]
     titles = {

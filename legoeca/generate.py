@@ -29,6 +29,7 @@ from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
 
 from .assembly import STATUSES, Assembly
+from .configdiff import differing_keys
 from .errors import UserError
 from .executors import ExecutorConfig, open_executor
 from .labels import dedupe, match_and_label
@@ -65,6 +66,8 @@ class GenerateConfig:
     splits: tuple[float, float, float] = DEFAULT_SPLITS  # train / val / test, by manual
     part_crop: int = 128  # side of each part image, pixels
     assembler: str = "default"  # a plug-in spec (legoeca.plugins): name, module:attr, entry point
+    #: the assembler's declared options (`-o KEY=VALUE`), checked by the CLI
+    assembler_options: dict = field(default_factory=dict)
     workers: int = 1
     backend: str | None = None  # offscreen GL backend; None = automatic
 
@@ -103,6 +106,8 @@ class GenerateConfig:
         d["manual"] = asdict(self.manual)
         d["manual"]["parts_per_step"] = list(self.manual.parts_per_step)
         d["splits"] = list(self.splits)
+        if not d["assembler_options"]:  # absent when none: older datasets still match
+            del d["assembler_options"]
         return d
 
     def content_dict(self) -> dict:
@@ -135,7 +140,12 @@ class ManualFailed(RuntimeError):
 def open_worker(config: GenerateConfig) -> contextlib.AbstractContextManager[Tools]:
     """The tools of one generation process: a renderer sized for the manual images and the
     configured assembler, closed after."""
-    return open_tools(config.manual.image_size, config.assembler, backend=config.backend)
+    return open_tools(
+        config.manual.image_size,
+        config.assembler,
+        backend=config.backend,
+        options=config.assembler_options,
+    )
 
 
 # ---------------------------------------------------------------------- one manual
@@ -317,13 +327,8 @@ def _resume_plan(config: GenerateConfig, out_dir: Path, log: Callable[[str], Non
     if not (out_dir / MANIFEST).exists():
         return fresh
     old = read_manifest(out_dir)
-    old_content = {k: v for k, v in old.config.items() if k not in GenerateConfig.RUN_ONLY}
-    if old_content != config.content_dict() or old.seed != config.seed:
-        diff = sorted(
-            k
-            for k in set(old_content) | set(config.content_dict())
-            if old_content.get(k) != config.content_dict().get(k)
-        )
+    diff = differing_keys(old.config, config.to_dict(), ignore=GenerateConfig.RUN_ONLY)
+    if diff or old.seed != config.seed:
         raise UserError(
             f"{out_dir} holds a dataset made with another config "
             f"({', '.join(diff) or 'seed'} differ); use a new --out or empty it"

@@ -79,4 +79,40 @@ def ship(checkpoint: Path, tune_json: Path, name: str, card_fields: dict) -> Pat
         "sha256": hashlib.sha256(out.read_bytes()).hexdigest(),
     }
     (WEIGHTS_DIR / f"{name}.json").write_text(json.dumps(info, indent=1) + "\n")
+    (WEIGHTS_DIR / f"{name}.md").write_text(card_markdown(info))
     return out
+
+
+def card_markdown(info: dict) -> str:
+    """The model card as a page a person reads: how the weights were made, the val curves,
+    and the policy chosen on val."""
+    lines = [
+        f"# SCANet weights `{info['name']}`",
+        "",
+        f"- data: `{info.get('data_command', '?')}` ({info.get('noise', '')})",
+        f"- prepared: `{info.get('prepare_command', '?')}`",
+        f"- trained: `{info.get('train_command', '?')}`, {info['epoch']} epochs, "
+        f"{info.get('training_seconds', 0) / 60:.0f} min ({info.get('machine', '')})",
+        f"- seeds: {info.get('seeds')}; examples: {info['dataset'].get('train_examples')} train, "
+        f"{info['dataset'].get('val_examples')} val",
+        f"- policy: `{info['policy']}`, threshold {info['threshold']}, chosen with "
+        f"`{info.get('tune_command', 'tune')}` on {info.get('chosen_on', 'the val split')}: "
+        f"{info['val_acc']:.4f} of val parts correct against the assembler's "
+        f"{info['val_assembler_acc']:.4f}",
+        f"- sha256 of the checkpoint: `{info['sha256']}`",
+        "",
+        "| epoch | train loss | val loss | status acc | majority | seats policy | assembler |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for r in info["val_curves"]:
+        lines.append(
+            f"| {r['epoch']} | {r['train_loss']:.3f} | {r['val_loss']:.3f} | "
+            f"{r['val_status_acc']:.3f} | {r['val_majority_acc']:.3f} | "
+            f"{r.get('val_seats_acc', float('nan')):.3f} | {r['val_assembler_acc']:.3f} |"
+        )
+    lines += ["", "Val sweep (share of val parts left correct):", ""]
+    lines += ["| policy | threshold | val acc |", "|---|---|---|"]
+    lines += [
+        f"| {r['policy']} | {r['threshold']} | {r['val_acc']:.4f} |" for r in info["val_sweep"]
+    ]
+    return "\n".join(lines) + "\n"

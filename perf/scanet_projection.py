@@ -43,8 +43,7 @@ def first_items(data: Path, config, n: int = 2) -> list[dict]:
     """The first `n` train or val examples of `data` prepared for `config` (as the cache would)."""
     import torch
 
-    from benchmark.scanet.data import PartTable, _chw, pixel_index, prepare
-    from legoeca.assembly import STATUSES
+    from benchmark.scanet.data import PartTable, pixel_index, prepare_stored
     from legoeca.parts import default_catalog
     from legoeca.shards import open_dataset
 
@@ -57,21 +56,13 @@ def first_items(data: Path, config, n: int = 2) -> list[dict]:
             continue
         manual = manuals[ex.manual_index]
         items.append(
-            prepare(
+            prepare_stored(
                 config,
                 table,
-                manual_image=_chw(ex.manual_image()),
-                render=_chw(ex.render()),
-                crops=torch.from_numpy(ex.part_images()).permute(0, 3, 1, 2),
-                occupancy_before=ex.occupancy_before(),
-                occupancy_after=ex.occupancy_after(),
-                pixels=torch.from_numpy(pixel_index(manual.camera, config)),
-                camera=manual.camera,
-                shape=manual.shape_before(ex.step, table.catalog),
-                part_ids=ex.part_ids,
-                predicted=ex.predicted,
-                correct=ex.correct,
-                statuses=[STATUSES.index(s) for s in ex.statuses],
+                ex,
+                manual.camera,
+                manual.shape_before(ex.step, table.catalog),
+                torch.from_numpy(pixel_index(manual.camera, config)),
             )
         )
         if len(items) == n:

@@ -22,9 +22,8 @@ from benchmark.errors import BenchError
 from benchmark.scanet.cache import CACHE_JSON, CachedExamples, prepare_cache
 from benchmark.scanet.checkpoint import load_checkpoint
 from benchmark.scanet.config import ScanetConfig, load_config
-from benchmark.scanet.data import PartTable, _chw, collate, pixel_index, pool_grid, prepare
+from benchmark.scanet.data import PartTable, collate, pixel_index, pool_grid, prepare_stored
 from benchmark.scanet.train import TrainOptions, train
-from legoeca.assembly import STATUSES
 from legoeca.parts import default_catalog
 from legoeca.shards import open_dataset
 from legoeca.shards.writer import sha256_file
@@ -74,21 +73,13 @@ def test_cached_examples_equal_a_fresh_preparation(data, tiny, cache):
     fresh = {}
     for ex in reader.examples():
         manual = manuals[ex.manual_index]
-        fresh[(ex.manual_index, ex.step, ex.example, ex.split)] = prepare(
+        fresh[(ex.manual_index, ex.step, ex.example, ex.split)] = prepare_stored(
             tiny,
             table,
-            manual_image=_chw(ex.manual_image()),
-            render=_chw(ex.render()),
-            crops=torch.from_numpy(ex.part_images()).permute(0, 3, 1, 2),
-            occupancy_before=ex.occupancy_before(),
-            occupancy_after=ex.occupancy_after(),
-            pixels=torch.from_numpy(pixel_index(manual.camera, tiny)),
-            camera=manual.camera,
-            shape=manual.shape_before(ex.step, table.catalog),
-            part_ids=ex.part_ids,
-            predicted=ex.predicted,
-            correct=ex.correct,
-            statuses=[STATUSES.index(s) for s in ex.statuses],
+            ex,
+            manual.camera,
+            manual.shape_before(ex.step, table.catalog),
+            torch.from_numpy(pixel_index(manual.camera, tiny)),
         )
     seen = 0
     for split in ("train", "val"):

@@ -27,7 +27,7 @@ import torch
 from torch.utils.data import Dataset
 
 from benchmark.errors import BenchError
-from legoeca.assembly import STATUSES, Assembly
+from legoeca.assembly import Assembly
 from legoeca.errors import UserError
 from legoeca.executors import ExecutorConfig, open_executor
 from legoeca.parts import default_catalog
@@ -37,7 +37,7 @@ from legoeca.shards.schema import TEMP_SUFFIX
 from legoeca.shards.writer import LIBVER, append_rows, sha256_file
 
 from .config import ScanetConfig
-from .data import PER_PART, PER_SEAT, PartTable, _chw, pixel_index, prepare
+from .data import PER_PART, PER_SEAT, PartTable, pixel_index, prepare_stored
 
 CACHE_FORMAT = "legoeca-scanet-cache"
 CACHE_VERSION = 1
@@ -230,21 +230,13 @@ def prepare_shard(config: dict, shard: str, shard_sha256: str, out: str) -> dict
                         f, rows, "manuals", {"index": [ex.manual_index], "pixel_index": [pixels]}
                     )
                 shape = _shape_before(shape, entry.manual, ex.manual_index, ex.step, table)
-                item = prepare(
+                item = prepare_stored(
                     cfg,
                     table,
-                    manual_image=_chw(ex.manual_image()),
-                    render=_chw(ex.render()),
-                    crops=torch.from_numpy(ex.part_images()).permute(0, 3, 1, 2),
-                    occupancy_before=ex.occupancy_before(),
-                    occupancy_after=ex.occupancy_after(),
-                    pixels=torch.zeros(0, dtype=torch.int64),  # stored once per manual
-                    camera=entry.manual.camera,
-                    shape=shape[2],
-                    part_ids=ex.part_ids,
-                    predicted=ex.predicted,
-                    correct=ex.correct,
-                    statuses=[STATUSES.index(s) for s in ex.statuses],
+                    ex,
+                    entry.manual.camera,
+                    shape[2],
+                    torch.zeros(0, dtype=torch.int64),  # stored once per manual
                 )
                 _append_item(f, rows, item, manual_row[ex.manual_index], ex)
                 counts[ex.split] += 1

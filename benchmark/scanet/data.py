@@ -226,6 +226,34 @@ def prepare(
     return item
 
 
+def prepare_stored(
+    config: ScanetConfig,
+    table: PartTable,
+    example,
+    camera: Camera,
+    shape: Assembly,
+    pixels: torch.Tensor,
+) -> dict:
+    """`prepare` of a stored, labelled example (`legoeca.shards.reader.Example`) whose
+    manual has `camera`; `shape` is the true shape before its step."""
+    return prepare(
+        config,
+        table,
+        manual_image=_chw(example.manual_image()),
+        render=_chw(example.render()),
+        crops=torch.from_numpy(example.part_images()).permute(0, 3, 1, 2),
+        occupancy_before=example.occupancy_before(),
+        occupancy_after=example.occupancy_after(),
+        pixels=pixels,
+        camera=camera,
+        shape=shape,
+        part_ids=example.part_ids,
+        predicted=example.predicted,
+        correct=example.correct,
+        statuses=[STATUSES.index(s) for s in example.statuses],
+    )
+
+
 def seat_tensors(
     camera: Camera,
     parts: Sequence[Part],

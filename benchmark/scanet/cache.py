@@ -31,6 +31,7 @@ from legoeca.assembly import Assembly
 from legoeca.errors import UserError
 from legoeca.executors import ExecutorConfig, open_executor
 from legoeca.parts import default_catalog
+from legoeca.shards.handles import ProcessHandles
 from legoeca.shards.manifest import read_manifest
 from legoeca.shards.reader import shard_examples, shard_manual_entries
 from legoeca.shards.schema import TEMP_SUFFIX
@@ -330,30 +331,19 @@ class CachedExamples(Dataset):
                 keep = np.flatnonzero(f["examples"]["split"][:] == code)
                 rows.append(np.stack([np.full(len(keep), i), keep], axis=1))
         self.index = np.concatenate(rows) if rows else np.zeros((0, 2), np.int64)
-        self._handles: dict[int, h5py.File] = {}
-        self._pid = os.getpid()
+        self._files = ProcessHandles([self.folder / n for n in self.files], rdcc_nbytes=1 << 18)
 
     def __len__(self) -> int:
         return len(self.index)
 
-    def __getstate__(self) -> dict:
-        return {**self.__dict__, "_handles": {}}
-
-    def _file(self, i: int) -> h5py.File:
-        if os.getpid() != self._pid:  # a forked worker: forget the parent's handles
-            self._handles, self._pid = {}, os.getpid()
-        if i not in self._handles:
-            self._handles[i] = h5py.File(self.folder / self.files[i], "r", rdcc_nbytes=1 << 18)
-        return self._handles[i]
-
     def source(self, k: int) -> tuple[int, int, int]:
         """(manual index, step, example number) of example k in its dataset."""
         shard, row = (int(v) for v in self.index[k])
-        return tuple(int(v) for v in self._file(shard)["examples"]["source"][row])
+        return tuple(int(v) for v in self._files[shard]["examples"]["source"][row])
 
     def __getitem__(self, k: int) -> dict:
         shard, row = (int(v) for v in self.index[k])
-        f = self._file(shard)
+        f = self._files[shard]
         ex, parts, seats = f["examples"], f["parts"], f["seats"]
         item = {key: torch.from_numpy(ex[key][row]) for key in PER_EXAMPLE}
         for key in ("shape_before", "shape_after"):

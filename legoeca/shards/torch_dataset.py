@@ -7,7 +7,6 @@ from its parent (h5py handles must not cross a fork), and each worker keeps its 
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import h5py
@@ -15,6 +14,7 @@ import numpy as np
 import torch
 from torch.utils.data import Dataset
 
+from .handles import ProcessHandles
 from .reader import open_dataset
 from .schema import SPLITS, unpack_occupancy
 
@@ -49,27 +49,14 @@ class LegoEcaDataset(Dataset):
                 )
                 rows.append(np.stack([np.full(len(keep), i), keep], axis=1))
         self.index = np.concatenate(rows) if rows else np.zeros((0, 2), np.int64)
-        self._files: dict[int, h5py.File] = {}
-        self._pid = os.getpid()
+        self._files = ProcessHandles(self.paths)
 
     def __len__(self) -> int:
         return len(self.index)
 
-    def _file(self, shard: int) -> h5py.File:
-        if os.getpid() != self._pid:  # a forked worker: forget the parent's handles
-            self._files, self._pid = {}, os.getpid()
-        if shard not in self._files:
-            self._files[shard] = h5py.File(self.paths[shard], "r")
-        return self._files[shard]
-
-    def __getstate__(self) -> dict:
-        state = dict(self.__dict__)
-        state["_files"] = {}
-        return state
-
     def __getitem__(self, k: int) -> dict:
         shard, row = (int(v) for v in self.index[k])
-        f = self._file(shard)
+        f = self._files[shard]
         ex, parts, steps = f["examples"], f["example_parts"], f["steps"]
         a = int(ex["part_start"][row])
         b = a + int(ex["n_parts"][row])

@@ -118,20 +118,28 @@ def doctor(check: bool) -> None:
     default=None,
     help="Offscreen GL backend (default: automatic, or $PYOPENGL_PLATFORM).",
 )
+@click.option(
+    "--style",
+    default="plain",
+    show_default=True,
+    help="Drawing style: plain (the renderer's own) or booklet (the benchmark's style track).",
+)
 @user_errors
-def render_manual(seed: int, out: Path, size: int, backend: str | None) -> None:
+def render_manual(seed: int, out: Path, size: int, backend: str | None, style: str) -> None:
     """Generate the manual of a seed and write its step images and JSON for a person to view."""
     from .manual import ManualConfig, generate_manual
     from .render import Renderer
+    from .render.styles import get_style
     from .scene import step_images
 
+    drawing = get_style(style)  # an unknown name fails here, before any work
     manual = generate_manual(seed, ManualConfig(image_size=size))
     out.mkdir(parents=True, exist_ok=True)
     (out / "manual.json").write_text(manual.to_json())
     from PIL import Image
 
     with Renderer(size, size, backend=backend) as renderer:
-        for k, image in enumerate(step_images(manual, renderer)):
+        for k, image in enumerate(step_images(manual, renderer, style=drawing)):
             Image.fromarray(image).save(out / f"step_{k + 1:03d}.png")
     click.echo(f"manual {seed}: {len(manual.steps)} steps, {len(manual.placements)} parts -> {out}")
 

@@ -45,8 +45,9 @@ void main()
 """
 
 
-def install(offscreen: Any, light: tuple[float, float, float]) -> None:
-    """Make a pyrender OffscreenRenderer draw its SEG passes with these shaders.
+def install(offscreen: Any, light: tuple[float, float, float]) -> Any:
+    """Make a pyrender OffscreenRenderer draw its SEG passes with these shaders; return the
+    program cache, whose ``light`` may be changed between passes (one program per light).
 
     `light` is (up, right, back): the light direction's weights on world up and the camera's
     horizontal right and back axes. Only SEG passes work on that renderer afterwards.
@@ -54,12 +55,13 @@ def install(offscreen: Any, light: tuple[float, float, float]) -> None:
     import OpenGL.contextdata
     from pyrender.shader_program import ShaderProgram, ShaderProgramCache
 
-    up, right, back = light
-    light_defines = {
-        "LEGO_LIGHT_UP": f"{up:.6f}",
-        "LEGO_LIGHT_RIGHT": f"{right:.6f}",
-        "LEGO_LIGHT_BACK": f"{back:.6f}",
-    }
+    def light_defines(light: tuple[float, float, float]) -> dict[str, str]:
+        up, right, back = light
+        return {
+            "LEGO_LIGHT_UP": f"{up:.6f}",
+            "LEGO_LIGHT_RIGHT": f"{right:.6f}",
+            "LEGO_LIGHT_BACK": f"{back:.6f}",
+        }
 
     class Program(ShaderProgram):
         """pyrender's program wrapper, with the source taken from this module."""
@@ -84,10 +86,13 @@ def install(offscreen: Any, light: tuple[float, float, float]) -> None:
                 raise ValueError(
                     f"this renderer only draws segmentation passes, not {fragment_shader}"
                 )
-            defines = {**(defines or {}), **light_defines}
+            defines = {**(defines or {}), **light_defines(self.light)}
             key = (OpenGL.contextdata.getContext(), tuple(sorted(defines.items())))
             if key not in self._program_cache:
                 self._program_cache[key] = Program(vertex_shader, fragment_shader, None, defines)
             return self._program_cache[key]
 
-    offscreen._renderer._program_cache = Cache()
+    cache = Cache()
+    cache.light = light
+    offscreen._renderer._program_cache = cache
+    return cache

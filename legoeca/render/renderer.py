@@ -19,7 +19,7 @@ import trimesh
 from PIL import Image
 
 from legoeca.camera import Camera
-from legoeca.render import glsl, shading
+from legoeca.render import glsl, shading, styles
 from legoeca.render.backend import select_backend
 from legoeca.render.fixes import import_pyrender
 
@@ -72,7 +72,7 @@ class Renderer:
         self._pr = import_pyrender(self.backend)
         self.width, self.height = int(width), int(height)
         self._offscreen = self._pr.OffscreenRenderer(self.width, self.height)
-        glsl.install(self._offscreen, shading.LIGHT)
+        self._programs = glsl.install(self._offscreen, shading.LIGHT)
         self._scene = self._pr.Scene(bg_color=(0.0, 0.0, 0.0, 1.0))
         self._camera = self._pr.OrthographicCamera(xmag=1.0, ymag=1.0, znear=1.0, zfar=2.0)
         self._camera_node = self._scene.add(self._camera)
@@ -108,8 +108,12 @@ class Renderer:
         masks: bool = True,
         depth: bool = True,
         reuse: bool = False,
+        style: styles.Style = styles.PLAIN,
     ) -> RenderResult:
         """Render `items` through `camera`; compute only the outputs that are asked for.
+
+        `style`: how the colour image is drawn (`styles`); the masks and depth do not depend on
+        it.
 
         `reuse`: if one of the last `REMEMBERED` scenes drawn with `reuse=True` had the same
         items (the same mesh objects, poses and colours, in order) and camera, answer with
@@ -119,24 +123,31 @@ class Renderer:
         """
         items = list(items)
         if reuse:
-            key = _scene_key(items, camera)
+            key = (_scene_key(items, camera), style)
             for k, _, kept in self._remembered:
                 if k == key:
                     return _copies(kept, color, masks, depth)
-            full = self._draw(items, camera, True, True, True)
+            full = self._draw(items, camera, True, True, True, style)
             self._remembered.append((key, [it.mesh for it in items], _copies(full)))
             return RenderResult(
                 full.color if color else None,
                 full.depth if depth else None,
                 full.masks if masks else None,
             )
-        return self._draw(items, camera, color, masks, depth)
+        return self._draw(items, camera, color, masks, depth, style)
 
     def _draw(
-        self, items: list[RenderItem], camera: Camera, color: bool, masks: bool, depth: bool
+        self,
+        items: list[RenderItem],
+        camera: Camera,
+        color: bool,
+        masks: bool,
+        depth: bool,
+        style: styles.Style = styles.PLAIN,
     ) -> RenderResult:
         """One frame: stage the scene, one segmentation pass, the outputs asked for."""
         seg_map, znear, zfar = self._stage(items, camera)
+        self._programs.light = style.light  # the lighting term of the style's colour image
         if not (color or masks or depth):
             return RenderResult()
         flags = self._pr.RenderFlags.SEG
@@ -149,13 +160,13 @@ class Renderer:
         z = shading.ortho_depth(lin, znear, zfar) if depth else None
         result = RenderResult(depth=z, masks=ids if masks else None)
         if color:
-            result.color = np.full((self.height, self.width, 3), 255, np.uint8)
+            result.color = np.full((self.height, self.width, 3), style.paper, np.uint8)
             box = shading.item_box(ids)
             if box is not None:  # only the items' bounding box needs work
                 z_box = shading.ortho_depth(lin[box], znear, zfar) if z is None else z[box]
                 colors = np.array([it.color for it in items], np.float32).reshape(-1, 3)
-                result.color[box] = shading.shade(
-                    ids[box], seg[box][..., 2], z_box, colors, camera.ldu_per_pixel
+                result.color[box] = styles.shade(
+                    ids[box], seg[box][..., 2], z_box, colors, camera.ldu_per_pixel, style
                 )
         return result
 

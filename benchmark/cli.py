@@ -11,7 +11,7 @@ from pathlib import Path
 
 import click
 
-from benchmark.config import DEFAULT_CPU_S, DEFAULT_MEMORY_GIB, DEFAULT_NOISE
+from benchmark.config import DEFAULT_CPU_S, DEFAULT_MEMORY_GIB, DEFAULT_NOISE, DEFAULT_TRACK
 from benchmark.errors import BenchError
 from legoeca.clitools import (
     MANUALS,
@@ -111,6 +111,12 @@ def list_cmd() -> None:
     help="Assembler: `default`, module:attr or an entry point (factory(env), as in generate).",
 )
 @click.option(
+    "--track",
+    default=DEFAULT_TRACK,
+    show_default=True,
+    help="Test setting: eca, unseen (manuals no dataset uses) or style (another drawing style).",
+)
+@click.option(
     "--noise",
     default=DEFAULT_NOISE,
     show_default=True,
@@ -194,6 +200,7 @@ def run(
     min_steps: int | None,
     max_steps: int | None,
     assembler: str,
+    track: str,
     noise: str,
     corrector_view: str,
     out: Path | None,
@@ -214,12 +221,13 @@ def run(
     from benchmark.config import BenchConfig
     from benchmark.registry import ASSEMBLERS, corrector_options
     from benchmark.runner import run_benchmark
-    from benchmark.sources import dataset_manuals, generated_manuals
+    from benchmark.sources import dataset_manuals
+    from benchmark.tracks import get_track
     from legoeca.executors import ExecutorConfig, TaskFailed
-    from legoeca.manual import ManualConfig
     from legoeca.plugins import find, parse_pairs
 
     # an unknown name or option fails here, before any work
+    chosen = get_track(track)
     options = corrector_options(model, parse_pairs(plugin_options, BenchError))
     find(ASSEMBLERS, assembler)
     pool = ExecutorConfig(executor, workers, scheduler)
@@ -230,6 +238,7 @@ def run(
         assembler=assembler,
         noise=noise,
         corrector_view=corrector_view,
+        track=track,
         image_size=image_size,
         points_per_part=points_per_part,
         seed=seed,
@@ -240,6 +249,8 @@ def run(
         corrector_options=options,
     )
     if data is not None:
+        if not chosen.datasets:
+            raise BenchError(f"--track {track} generates its own manuals; --data does not apply")
         if min_steps is not None or max_steps is not None:
             raise BenchError("--min-steps/--max-steps apply to generated manuals only")
         manuals = dataset_manuals(str(data), split, limit)
@@ -248,18 +259,12 @@ def run(
         if limit is not None:
             raise BenchError("--limit applies to --data only (use --manuals N)")
         n = 150 if n_manuals is None else n_manuals
-        base = ManualConfig()
-        lo = base.min_steps if min_steps is None else min_steps
-        hi = max(base.max_steps, lo) if max_steps is None else max_steps
-        try:
-            mcfg = ManualConfig(min_steps=lo, max_steps=hi)
-        except ValueError as exc:
-            raise BenchError(f"--min-steps/--max-steps: {exc}") from None
-        manuals = generated_manuals(n, seed, mcfg)
+        mcfg = chosen.generator_config(min_steps, max_steps)
+        manuals = chosen.generated(n, seed, mcfg)
         source = {
             "generated": n,
             "manual_seed_from": manuals[0].seed,
-            "manual_config": {"min_steps": lo, "max_steps": hi},
+            "manual_config": {"min_steps": mcfg.min_steps, "max_steps": mcfg.max_steps},
         }
     out = out if out is not None else Path("bench-out") / model.replace(":", "_")
     out.mkdir(parents=True, exist_ok=True)
@@ -351,8 +356,8 @@ def score(per_part: Path) -> None:
         metrics = score_setwise(df)
     except ValueError as exc:
         raise BenchError(f"{per_part}: {exc}") from None
-    name = _corrector_name(per_part.parent / "results.json")
-    click.echo(format_table(metrics, table_title(name, df), name))
+    name, track = _run_names(per_part.parent / "results.json")
+    click.echo(format_table(metrics, table_title(name, df, track), name))
 
 
 @main.command()
@@ -385,20 +390,22 @@ def report(runs: tuple[Path, ...], out: Path | None, workers: int, progress: boo
     click.echo(f"wrote {report_runs(list(runs), out, workers=workers, progress=progress)}")
 
 
-def _corrector_name(results_json: Path) -> str:
-    """The corrector named in a results.json beside the CSV, else a generic label."""
+def _run_names(results_json: Path) -> tuple[str, str]:
+    """The corrector and the track named in a results.json beside the CSV, else a generic
+    label and the default track (a run from before tracks was on ``eca``)."""
     import json
 
     try:
-        return str(json.loads(results_json.read_text())["config"]["corrector"])
+        cfg = json.loads(results_json.read_text())["config"]
+        return str(cfg["corrector"]), str(cfg.get("track", DEFAULT_TRACK))
     except (OSError, ValueError, KeyError, TypeError):
-        return "corrector"
+        return "corrector", DEFAULT_TRACK
 
 
-def table_title(name: str, df) -> str:
+def table_title(name: str, df, track: str = DEFAULT_TRACK) -> str:
     """The title line of the Table 1 printout (the same online and offline)."""
     return (
-        f"legoeca-bench: {name} on {df['manual'].nunique()} manuals, "
+        f"legoeca-bench: {name} on track {track}, {df['manual'].nunique()} manuals, "
         f"{df.groupby(['manual', 'step']).ngroups} steps, {len(df)} parts"
     )
 
@@ -464,7 +471,8 @@ def write_run_outputs(
         sized = {manual_id(m): with_image_size(m, config.image_size) for m in manuals}
         with Renderer(config.image_size, config.image_size) as renderer:
             drawn = draw_pictures(df, sized, renderer, out / "pictures", pictures)
-    lines = [format_table(metrics, table_title(config.corrector, df), config.corrector)]
+    title = table_title(config.corrector, df, config.track)
+    lines = [format_table(metrics, title, config.corrector)]
     if gt_used:
         lines.append(
             "NOTE: this corrector read the ground truth (oracle channel): an upper "

@@ -14,6 +14,7 @@ CORRECTOR_VIEWS = ("clean", "noisy")
 #: paper's MEPNet row (docs/BENCHMARK.md, "Calibration"; `perf/calibrate_noise.py`). It is
 #: lower than the dataset's default on purpose: the two answer different questions.
 DEFAULT_NOISE = "gaussian:sigma=40"
+DEFAULT_TRACK = "eca"  # the test setting of a run (benchmark.tracks)
 ISOLATIONS = ("sandbox", "in-process")
 #: The sealed corrector's limits (docs/SEAL.md, "Limits"): its data memory (heap and private
 #: writable mappings, RLIMIT_DATA; CUDA's address-space reservations do not count, so a GPU
@@ -25,14 +26,17 @@ DEFAULT_CPU_S = 1200.0
 
 @dataclass(frozen=True)
 class BenchConfig:
-    """One benchmark run: which corrector and assembler, the noise, the view, the sizes, the
-    seed, the worker count and where the corrector runs (neither of the last two changes a
-    result; ``in-process`` is for tests and debugging, it does not seal the corrector)."""
+    """One benchmark run: which corrector and assembler, the noise, the view, the track, the
+    sizes, the seed, the worker count and where the corrector runs (neither of the last two
+    changes a result; ``in-process`` is for tests and debugging, it does not seal the
+    corrector)."""
 
     corrector: str
     assembler: str = "default"
     noise: str = DEFAULT_NOISE
     corrector_view: str = "clean"
+    #: the test setting (:mod:`benchmark.tracks`): which manuals and how they are drawn
+    track: str = DEFAULT_TRACK
     image_size: int = 512
     points_per_part: int = 10_000
     seed: int = 0
@@ -56,6 +60,9 @@ class BenchConfig:
             raise BenchError(f"isolation {self.isolation!r} is not one of {', '.join(ISOLATIONS)}")
         if self.workers < 1:
             raise BenchError(f"workers must be at least 1, got {self.workers}")
+        from benchmark.tracks import get_track
+
+        get_track(self.track)  # a one-line error naming the known tracks
         NoiseConfig.parse(self.noise)  # fail early, in the main process, on a bad --noise
 
     def to_dict(self) -> dict:

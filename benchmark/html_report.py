@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from benchmark.config import DEFAULT_TRACK
 from benchmark.errors import BenchError
 from benchmark.metrics import STATUSES, confusion, read_per_part
 from benchmark.report import STATUS_LABELS, TABLE_COLUMNS, atomic_write
@@ -30,6 +31,7 @@ from benchmark.steps import KINDS, STEPS_DIR, ensure_step_pictures
 REPORT = "report.html"
 #: the settings that make a benchmark track: runs compared side by side must share them
 TRACK_KEYS: tuple[str, ...] = (
+    "track",
     "assembler",
     "noise",
     "corrector_view",
@@ -71,14 +73,16 @@ def _read_json(path: Path) -> dict:
 def run_manuals(results: dict) -> list:
     """The manuals a run was made on, rebuilt from its results.json (generated from the seed, or
     read again from the dataset it names)."""
-    from benchmark.sources import dataset_manuals, generated_manuals
-    from legoeca.manual import ManualConfig
+    from benchmark.sources import dataset_manuals
+    from benchmark.tracks import track_of
 
     cfg = results["config"]
     source = cfg.get("source", {})
     if "generated" in source:
         mc = source.get("manual_config", {})
-        return generated_manuals(int(source["generated"]), int(cfg["seed"]), ManualConfig(**mc))
+        track = track_of(cfg)
+        mcfg = track.generator_config(mc.get("min_steps"), mc.get("max_steps"))
+        return track.generated(int(source["generated"]), int(cfg["seed"]), mcfg)
     if "data" in source:
         return dataset_manuals(str(source["data"]), str(source["split"]), source.get("limit"))
     raise BenchError(f"results.json config.source {source!r}: neither generated nor data")
@@ -166,13 +170,19 @@ def check_comparable(runs: list[Run]) -> None:
         if m0 != m1:
             raise differ("manuals (per_part.csv)", _short(m0), _short(m1), run)
         for key in ("seed", *TRACK_KEYS):
-            if first.config.get(key) != run.config.get(key):
-                raise differ(key, first.config.get(key), run.config.get(key), run)
+            a, b = _setting(first.config, key), _setting(run.config, key)
+            if a != b:
+                raise differ(key, a, b, run)
         if first.results.get("metrics_version") != run.results.get("metrics_version"):
             a, b = first.results.get("metrics_version"), run.results.get("metrics_version")
             raise differ("metrics_version", a, b, run)
         if run.per_part[keys].sort_values(keys).to_numpy().tolist() != rows0:
             raise differ("steps or parts (per_part.csv)", len(rows0), len(run.per_part), run)
+
+
+def _setting(config: dict, key: str):
+    """A run's setting ``key`` (a run from before tracks was on the default track)."""
+    return config.get(key, DEFAULT_TRACK if key == "track" else None)
 
 
 def _short(items: list[str]) -> str:
@@ -356,6 +366,7 @@ def _summary(runs: list[Run]) -> str:
     commit = (git.get("commit") or "unknown")[:12] + (" (dirty)" if git.get("dirty") else "")
     items = [
         f"{cfg.get('manuals')} manuals, {cfg.get('steps')} steps, {cfg.get('parts')} parts",
+        f"track {_setting(cfg, 'track')}",
         f"seed {cfg.get('seed')}",
         f"noise {cfg.get('noise')}",
         f"corrector view {cfg.get('corrector_view')}",

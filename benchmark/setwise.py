@@ -15,15 +15,15 @@ steps in order:
   is a pure function of its input); they split at the first step the corrector changes.
 
 The manual image of step k is the clean render of the ground-truth model after step k (that
-is the manual); the noisy copy is drawn once per (run seed, manual, step), so all chains see
-the same noisy image. Poses go into a history as they are, unchecked
-(``Assembly.add(check=False)``): what was answered is what the shape becomes; whether each
-corrected pose was a valid placement on the corrected history is recorded (``cor_valid``).
-Each chain's poses are matched to the ground truth per part type with
-:func:`legoeca.labels.match_and_label`; the corrected poses with ``prefer`` = the matches
-of the poses the corrector was shown, so where identical parts tie, a part the corrector left
-alone keeps its match (moving a wrong part onto the place its twin holds correctly is no fix
-and no break). The ground truth stays in this module: a corrector
+is the manual), in the drawing style of the run's track (:mod:`benchmark.tracks`); the noisy
+copy is drawn once per (run seed, manual, step), so all chains see the same noisy image.
+Poses go into a history as they are, unchecked (``Assembly.add(check=False)``): what was
+answered is what the shape becomes; whether each corrected pose was a valid placement on the
+corrected history is recorded (``cor_valid``). Each chain's poses are matched to the ground
+truth per part type with :func:`legoeca.labels.match_and_label`; the corrected poses with
+``prefer`` = the matches of the poses the corrector was shown, so where identical parts tie, a
+part the corrector left alone keeps its match (moving a wrong part onto the place its twin
+holds correctly is no fix and no break). The ground truth stays in this module: a corrector
 gets it only through the documented oracle channel (``correct_with_truth``).
 """
 
@@ -39,6 +39,7 @@ from benchmark.chamfer import manual_chamfer
 from benchmark.config import BenchConfig
 from benchmark.correctors.base import StepTruth, StepView, uses_ground_truth
 from benchmark.sources import manual_id, with_image_size
+from benchmark.tracks import get_track
 from benchmark.views import opaque_manual_id, step_view
 from legoeca.assembly import Assembly, Placement, Pose
 from legoeca.labels import Label, match_and_label
@@ -74,7 +75,8 @@ def run_manual(manual: Manual, config: BenchConfig, tools: Tools, corrector: Any
     hidden_id = opaque_manual_id()  # what the corrector calls this manual
     # one image at a time: when the corrected shape is the truth, the assembler's shape before
     # is the frame just drawn, and the renderer answers it without drawing (`reuse`)
-    clean_images = step_images(manual, tools.renderer, catalog)
+    style = get_track(config.track).drawing()  # the manual's drawing style on this track
+    clean_images = step_images(manual, tools.renderer, catalog, style)
     history = {c.history: Assembly(catalog) for c in CHAINS}  # one shape per history
     corrected_history, alone_history = history[CORRECTED.history], history[ALONE.history]
     rows: list[dict] = []

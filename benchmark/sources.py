@@ -7,14 +7,16 @@ import dataclasses
 
 from benchmark.errors import BenchError
 from legoeca.manual import Manual, ManualConfig, generate_manual
-from legoeca.seeds import bench_manual_seeds
+from legoeca.seeds import BENCH_SEED_BASE, bench_manual_seeds
 
 
-def generated_manuals(n: int, seed: int, config: ManualConfig | None = None) -> list[Manual]:
+def generated_manuals(
+    n: int, seed: int, config: ManualConfig | None = None, base: int = BENCH_SEED_BASE
+) -> list[Manual]:
     """``n`` procedural test manuals of run seed ``seed``, disjoint from any training manual
-    (:func:`legoeca.seeds.bench_manual_seeds`; pure in the seed)."""
+    (:func:`legoeca.seeds.bench_manual_seeds` from ``base``; pure in the seed)."""
     try:
-        seeds = bench_manual_seeds(n, seed)
+        seeds = bench_manual_seeds(n, seed, base)
     except ValueError as exc:
         raise BenchError(str(exc)) from None
     return [generate_manual(s, config) for s in seeds]

@@ -155,16 +155,18 @@ def step_frames(
     equal to the shown one) is drawn once.
     """
     from benchmark.sources import with_image_size
+    from benchmark.tracks import track_of
     from legoeca.noise import NoiseConfig, apply_noise
     from legoeca.scene import scene_items
     from legoeca.seeds import bench_noise_rng
 
     manual = with_image_size(manual, int(config["image_size"]))
     noise = NoiseConfig.parse(str(config["noise"]))
+    style = track_of(config).drawing()  # the manual image as the run drew it
     cam = manual.camera
     for k, step in enumerate(manual.steps):
         scene = step_scene(manual, rows, k)
-        truth = renderer.render(scene_items(scene.truth), cam, depth=False, reuse=True)
+        truth = renderer.render(scene_items(scene.truth), cam, depth=False, reuse=True, style=style)
         rng = bench_noise_rng(int(config["seed"]), manual.seed, k)
         noisy, _ = apply_noise(truth.color, rng, noise)
         shown = scene_items(scene.history + scene.before)

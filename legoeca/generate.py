@@ -25,7 +25,7 @@ import sys
 import threading
 import time
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, field, fields, replace
+from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 
 from .assembly import STATUSES, Assembly
@@ -103,8 +103,7 @@ class GenerateConfig:
     def to_dict(self) -> dict:
         d = {f.name: getattr(self, f.name) for f in fields(self)}
         d["noise"] = self.noise.to_dict()
-        d["manual"] = asdict(self.manual)
-        d["manual"]["parts_per_step"] = list(self.manual.parts_per_step)
+        d["manual"] = self.manual.to_dict()
         d["splits"] = list(self.splits)
         if not d["assembler_options"]:  # absent when none: older datasets still match
             del d["assembler_options"]
@@ -118,9 +117,7 @@ class GenerateConfig:
     def from_dict(cls, d: dict) -> GenerateConfig:
         d = dict(d)
         d["noise"] = NoiseConfig.from_dict(d["noise"])
-        m = dict(d["manual"])
-        m["parts_per_step"] = tuple(m["parts_per_step"])
-        d["manual"] = ManualConfig(**m)
+        d["manual"] = ManualConfig.from_dict(d["manual"])
         d["splits"] = tuple(d["splits"])
         return cls(**d)
 

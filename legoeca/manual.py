@@ -52,6 +52,9 @@ class ManualConfig:
     azimuth: float = 225.0
     tries_per_part: int = 300
     min_visible: float = 0.5  # share of a new part the manual's camera must see
+    #: (kind, weight) pairs that replace KIND_WEIGHTS (None: KIND_WEIGHTS); only set by
+    #: configurations no dataset uses by default (the benchmark's `unseen` track)
+    kind_weights: tuple[tuple[str, float], ...] | None = None
 
     def __post_init__(self) -> None:
         if not 1 <= self.min_steps <= self.max_steps <= MAX_STEPS:
@@ -62,6 +65,34 @@ class ManualConfig:
         p = np.asarray(self.parts_per_step)
         if p.ndim != 1 or len(p) == 0 or np.any(p < 0) or p.sum() <= 0:
             raise ValueError(f"parts_per_step must be non-negative weights, got {p.tolist()}")
+        if self.kind_weights is not None:
+            unknown = sorted(set(dict(self.kind_weights)) - set(KIND_WEIGHTS))
+            if unknown or any(w < 0 for _, w in self.kind_weights):
+                raise ValueError(f"kind_weights: unknown kinds or negative weights {unknown}")
+
+    def weights_of_kinds(self) -> dict[str, float]:
+        """The relative frequency of each part kind among the parts a step adds."""
+        return KIND_WEIGHTS if self.kind_weights is None else dict(self.kind_weights)
+
+    def to_dict(self) -> dict:
+        """Plain JSON-able fields; ``kind_weights`` only when set, so that the manuals and
+        manifests of configurations without it keep their bytes."""
+        d = asdict(self)
+        d["parts_per_step"] = list(self.parts_per_step)
+        if self.kind_weights is None:
+            del d["kind_weights"]
+        else:
+            d["kind_weights"] = [list(pair) for pair in self.kind_weights]
+        return d
+
+    @classmethod
+    def from_dict(cls, d: dict) -> ManualConfig:
+        cfg = dict(d)
+        if "parts_per_step" in cfg:
+            cfg["parts_per_step"] = tuple(cfg["parts_per_step"])
+        if cfg.get("kind_weights") is not None:
+            cfg["kind_weights"] = tuple((str(k), float(w)) for k, w in cfg["kind_weights"])
+        return cls(**cfg)
 
 
 @dataclass
@@ -101,20 +132,17 @@ class Manual:
         return {
             "seed": self.seed,
             "camera": self.camera.to_dict(),
-            "config": asdict(self.config),
+            "config": self.config.to_dict(),
             "steps": [s.to_dict() for s in self.steps],
         }
 
     @classmethod
     def from_dict(cls, d: dict) -> Manual:
-        cfg = dict(d.get("config", {}))
-        if "parts_per_step" in cfg:
-            cfg["parts_per_step"] = tuple(cfg["parts_per_step"])
         return cls(
             int(d["seed"]),
             [Step.from_dict(s) for s in d["steps"]],
             Camera.from_dict(d["camera"]),
-            ManualConfig(**cfg),
+            ManualConfig.from_dict(d.get("config", {})),
         )
 
     def to_json(self) -> str:
@@ -137,10 +165,11 @@ class _Sampler:
             for p in catalog
             if not p.spec.baseplate and max(p.spec.footprint) <= config.max_footprint
         ]
-        w = np.array([KIND_WEIGHTS.get(p.spec.kind, 0.01) for p in self.pool])
+        kinds = config.weights_of_kinds()
+        w = np.array([kinds.get(p.spec.kind, 0.01) for p in self.pool])
         # within a kind, smaller parts are more common
         w = w / np.array([np.sqrt(p.spec.footprint[0] * p.spec.footprint[1]) for p in self.pool])
-        counts = {k: sum(p.spec.kind == k for p in self.pool) for k in KIND_WEIGHTS}
+        counts = {k: sum(p.spec.kind == k for p in self.pool) for k in kinds}
         w = w / np.array([max(counts.get(p.spec.kind, 1), 1) for p in self.pool])
         self.weights = w / w.sum()
         self.colors = sorted(LDRAW_COLORS)

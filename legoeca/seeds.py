@@ -22,6 +22,9 @@ DEFAULT_SPLITS: tuple[float, float, float] = (0.8, 0.1, 0.1)  # train / val / te
 #: fractions, the 63-bit seeds of ``legoeca generate`` make a collision with this range
 #: astronomically unlikely, not impossible).
 BENCH_SEED_BASE = 2**40
+#: The benchmark's ``unseen`` track draws its manuals by the same rule from this base instead
+#: (its own range for run seeds below 2**16, and test manuals of any default-fraction dataset).
+UNSEEN_SEED_BASE = 2**41
 MAX_BENCH_SEEDS = 2**24
 MAX_BENCH_MANUALS = MAX_BENCH_SEEDS // 20
 
@@ -71,15 +74,17 @@ def copies_rng(seed: int, step: int) -> np.random.Generator:
     return np.random.default_rng(np.random.SeedSequence([seed, step, int(Purpose.COPIES)]))
 
 
-def bench_manual_seeds(n: int, run_seed: int) -> list[int]:
-    """The seeds of the ``n`` on-the-fly test manuals of a benchmark run (BENCH_SEED_BASE).
+def bench_manual_seeds(n: int, run_seed: int, base: int = BENCH_SEED_BASE) -> list[int]:
+    """The seeds of the ``n`` on-the-fly test manuals of a benchmark run: from
+    ``base + run_seed * MAX_BENCH_SEEDS`` on, those whose split is ``test`` (BENCH_SEED_BASE;
+    the ``unseen`` track passes UNSEEN_SEED_BASE).
 
     Raises ValueError with a one-line reason when ``n`` or ``run_seed`` is out of range."""
     if not 1 <= n <= MAX_BENCH_MANUALS:
         raise ValueError(f"--manuals must be between 1 and {MAX_BENCH_MANUALS}, got {n}")
     if run_seed < 0:
         raise ValueError(f"--seed must be non-negative, got {run_seed}")
-    first = BENCH_SEED_BASE + run_seed * MAX_BENCH_SEEDS
+    first = base + run_seed * MAX_BENCH_SEEDS
     out = []
     for candidate in range(first, first + MAX_BENCH_SEEDS):
         if split_of(candidate) == "test":

@@ -8,6 +8,9 @@ the three metrics. Tune on one run seed, then check the chosen sigma on another:
 
     python perf/calibrate_noise.py --sigmas 0,40,80,120 --manuals 12 --seed 101
     python perf/calibrate_noise.py --sigmas 60 --manuals 30 --seed 0
+    python perf/calibrate_noise.py --sigmas 40 --manuals 16 --seed 101 --track unseen
+
+``--track`` measures another track's assembler row (docs/BENCHMARK.md, "Tracks").
 
 The Chamfer distance is not part of the row being calibrated, so it is computed from few points
 (``--points``) to save time; every other setting is the benchmark's default.
@@ -22,15 +25,22 @@ import time
 from benchmark.config import BenchConfig
 from benchmark.metrics import component_accuracy, mtc, step_accuracy
 from benchmark.runner import results_table, run_benchmark
-from benchmark.sources import generated_manuals
+from benchmark.tracks import get_track
 
-PAPER_ROW = {"component": 0.3858, "step": 0.2866, "mtc": 0.6646}
+#: the paper's MEPNet rows: LEGO-ECA's test set (eca, style) and Synthetic-LEGO (unseen)
+PAPER_ROWS = {
+    "eca": {"component": 0.3858, "step": 0.2866, "mtc": 0.6646},
+    "unseen": {"component": 0.3370, "step": 0.2494, "mtc": 0.6980},
+}
 
 
-def assembler_row(manuals: list, sigma: float, seed: int, workers: int, points: int) -> dict:
+def assembler_row(
+    manuals: list, sigma: float, seed: int, workers: int, points: int, track: str = "eca"
+) -> dict:
     """The assembler-alone metrics of one noise level on these manuals."""
     config = BenchConfig(
         corrector="identity",
+        track=track,
         noise=f"gaussian:sigma={sigma:g}",
         seed=seed,
         workers=workers,
@@ -56,19 +66,22 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=101, help="benchmark run seed")
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--points", type=int, default=16, help="CD points per part (unused)")
+    parser.add_argument("--track", default="eca", help="benchmark track (benchmark.tracks)")
     parser.add_argument("--json", default=None, help="also write the curve to this file")
     args = parser.parse_args()
-    manuals = generated_manuals(args.manuals, args.seed)
+    track = get_track(args.track)
+    manuals = track.generated(args.manuals, args.seed, track.generator_config(None, None))
     steps = sum(len(m.steps) for m in manuals)
-    print(f"{len(manuals)} manuals ({steps} steps), run seed {args.seed}")
+    print(f"{len(manuals)} manuals ({steps} steps), run seed {args.seed}, track {track.name}")
     print(f"{'sigma':>6} {'component':>10} {'step':>8} {'MTC':>8} {'parts':>6} {'s':>6}")
+    paper = PAPER_ROWS.get(track.name, PAPER_ROWS["eca"])
     print(
-        f"{'paper':>6} {100 * PAPER_ROW['component']:9.2f}% {100 * PAPER_ROW['step']:7.2f}% "
-        f"{100 * PAPER_ROW['mtc']:7.2f}%"
+        f"{'paper':>6} {100 * paper['component']:9.2f}% {100 * paper['step']:7.2f}% "
+        f"{100 * paper['mtc']:7.2f}%"
     )
     curve = []
     for sigma in (float(s) for s in args.sigmas.split(",")):
-        row = assembler_row(manuals, sigma, args.seed, args.workers, args.points)
+        row = assembler_row(manuals, sigma, args.seed, args.workers, args.points, track.name)
         curve.append(row)
         print(
             f"{sigma:6g} {100 * row['component']:9.2f}% {100 * row['step']:7.2f}% "

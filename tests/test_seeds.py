@@ -61,3 +61,16 @@ def test_purposes_are_distinct_and_give_distinct_streams():
     b = seeds.bench_step_seed(0, 5, 1, seeds.BenchPurpose.CORRECTOR).generate_state(2)
     assert list(a) != list(b)
     assert seeds.corrector_seed(0, 5, 1) != seeds.corrector_seed(1, 5, 1)
+
+
+def test_unseen_seeds_are_test_manuals_of_their_own_range():
+    """The unseen track's manuals follow the same rule from their own base: test manuals of
+    any default-fraction dataset, so never a training manual, and not eca's manuals."""
+    got = seeds.bench_manual_seeds(5, 2, seeds.UNSEEN_SEED_BASE)
+    assert got == seeds.bench_manual_seeds(5, 2, seeds.UNSEEN_SEED_BASE)
+    assert min(got) >= seeds.UNSEEN_SEED_BASE + 2 * seeds.MAX_BENCH_SEEDS
+    assert all(seeds.split_of(s) == "test" for s in got)
+    assert set(got).isdisjoint(seeds.bench_manual_seeds(50, 2))
+    training = {seeds.manual_seed(m, i) for m in range(3) for i in range(200)}
+    training = {s for s in training if seeds.split_of(s) == "train"}
+    assert training and training.isdisjoint(got)

@@ -23,6 +23,7 @@ from legoeca.assembly import Assembly, Placement, Pose
 from legoeca.camera import Camera
 from legoeca.parts import default_catalog
 from legoeca.render.renderer import Renderer
+from legoeca.render.styles import PLAIN, Style
 from legoeca.scene import scene_items
 
 
@@ -115,18 +116,19 @@ def _pose(v):
     return None if v is None else Pose.from_half(*v)
 
 
-def pinned_views(renderer, catalog) -> list[tuple[StepView, list]]:
+def pinned_views(renderer, catalog, style: Style = PLAIN) -> list[tuple[StepView, list]]:
     """The pinned StepViews, rebuilt the way the protocol builds them, with their decisions.
 
     Each record (written by ``perf/perf_render_compare.py --capture``) holds a real run's view:
     the camera, the true placements the clean manual image shows, the predicted shape and the
     default assembler's poses, and the decisions the original render-compare made on the views
-    in this order (the sprite cache carries over from view to view, as in a run)."""
+    in this order (the sprite cache carries over from view to view, as in a run). ``style``
+    draws the manual image in another style (the decisions are for ``plain``)."""
     out = []
     for rec in json.loads(PINNED.read_text()):
         cam = Camera.from_dict(rec["camera"])
         truth = [Placement.from_dict(d) for d in rec["truth"]]
-        image = renderer.render(scene_items(truth, catalog), cam).color
+        image = renderer.render(scene_items(truth, catalog), cam, style=style).color
         shape = Assembly(catalog)
         for part_id, color, pose in rec["shape"]:
             shape.add(Placement(part_id, _pose(pose), color), check=False)

@@ -28,15 +28,17 @@ from __future__ import annotations
 
 from collections.abc import Iterator
 from contextlib import contextmanager
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from legoeca.assemblers.lifting import connection_candidates
 from legoeca.assembly import Assembly, Placement, Pose, pose_status
+from legoeca.plugins import Option
 from legoeca.scene import scene_items
 
 from .base import CorrectorEnv, Decision, StepView
+from .features import COMPARES, features, paper_of
 from .sprites import Placed, SpriteCache
 
 BIG = np.float32(3 * 255.0**2)  # cost of a pixel that falls outside the image
@@ -59,6 +61,7 @@ class RenderCompareConfig:
     depth_tol: float = 2.0  # LDU a part may lie behind the rest and still show
     ground_radius: int = 8  # half studs searched around the assembler's pose on the ground
     passes: int = 2
+    compare: str = "rgb"  # what is compared: raw RGB or style-robust features (features.py)
 
 
 class RenderCompareCorrector:
@@ -66,25 +69,38 @@ class RenderCompareCorrector:
 
     name = "render-compare"
     needs: frozenset[str] = frozenset()
+    OPTIONS = (
+        Option(
+            "compare",
+            default=RenderCompareConfig.compare,
+            choices=COMPARES,
+            help="compare raw rgb pixels, or robust features a drawing style moves little",
+        ),
+    )
 
     def __init__(self, env: CorrectorEnv, config: RenderCompareConfig | None = None) -> None:
         if env.renderer is None:
             raise ValueError("render-compare needs a renderer")
         self.env = env
         self.config = config or RenderCompareConfig()
-        self.sprites = SpriteCache(env.renderer, env.catalog)
+        if "compare" in env.options:
+            self.config = replace(self.config, compare=env.options["compare"])
+        compare = self.config.compare
+        self.sprites = SpriteCache(env.renderer, env.catalog, lambda c: features(c, compare))
 
     def correct(self, view: StepView) -> list[Decision]:
         cam = view.camera
         catalog = view.shape.catalog
-        manual = view.manual_image.astype(np.float32)
+        compare = self.config.compare
+        manual = features(view.manual_image, compare, paper_of(view.manual_image))
         poses = [p.pose for p in view.parts]
         keys = [(p.part_id, p.color, y) for p in view.parts for y in range(4)]
         self.sprites.prefetch(cam, keys)
         before = self.env.renderer.render(
             scene_items(view.shape.placements, catalog), cam, color=True, masks=False, depth=True
         )
-        frame = _Frame(manual, before.color.astype(np.float32), before.depth.astype(np.float32))
+        rest = features(before.color, compare)
+        frame = _Frame(manual, rest, before.depth.astype(np.float32))
         # the poses each part was last kept under: the same poses give the same answer again
         kept: list[list[Pose] | None] = [None] * len(poses)
         for _ in range(self.config.passes):

@@ -10,6 +10,7 @@ possible (they never overlap in the image, so none hides another), and kept per 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -74,9 +75,16 @@ class Placed:
 class SpriteCache:
     """Sprites for one camera at a time (a new camera, i.e. a new manual, clears the cache)."""
 
-    def __init__(self, renderer, catalog: Catalog) -> None:
+    def __init__(
+        self,
+        renderer,
+        catalog: Catalog,
+        colors: Callable[[np.ndarray], np.ndarray] | None = None,
+    ) -> None:
         self.renderer = renderer
         self.catalog = catalog
+        #: what a sprite keeps of its rendered RGB pixels (default: them, as float32)
+        self.colors = colors or (lambda rgb_: rgb_.astype(np.float32))
         self._camera: Camera | None = None
         self._sprites: dict[SpriteKey, Sprite] = {}
         self._aliases: dict[SpriteKey, Sprite] = {}  # any key -> its canonical key's sprite
@@ -182,7 +190,7 @@ class SpriteCache:
                 sl = np.s_[top : top + h, left : left + w]
                 mask = res.masks[sl] == j
                 ys, xs = np.nonzero(mask)
-                color = res.color[sl].astype(np.float32)
+                color = self.colors(res.color[sl])
                 depth_px = np.where(mask, res.depth[sl], 0.0).astype(np.float32)
                 self._sprites[key] = Sprite(
                     mask=mask,

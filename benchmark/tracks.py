@@ -19,8 +19,9 @@ from legoeca.seeds import BENCH_SEED_BASE, UNSEEN_SEED_BASE
 
 #: The `unseen` track's generator configuration: no dataset default uses any of these values
 #: (docs/BENCHMARK.md, "Tracks"). Every kind about equally likely, so the kinds that are rare in
-#: training (round, tile, jumper, corner: 20 % of training parts) make more than half the parts;
-#: up to six parts a step; the camera on the other front corner and higher up.
+#: training (tile, round, jumper, corner: 23 % of the parts drawn) make 60 % of them; up to six
+#: parts a step (mean 3.75, against 3.14); 30 steps on average (against 27); the camera from
+#: the other front corner (azimuth 135, against 225) and lower (elevation 22, against 30).
 UNSEEN_CONFIG = ManualConfig(
     parts_per_step=(0.05, 0.15, 0.25, 0.25, 0.15, 0.15),
     elevation=22.0,

@@ -36,15 +36,8 @@ def track_rows(
     """The assembler and corrected rows of ``corrector`` on ``manuals`` manuals of ``track``."""
     spec = get_track(track)
     made = spec.generated(manuals, seed, spec.generator_config(None, None))
-    config = BenchConfig(
-        corrector=corrector,
-        track=track,
-        seed=seed,
-        workers=workers,
-        points_per_part=points,
-        isolation="in-process",
-        corrector_options=options,
-    )
+    settings = {"track": track, "seed": seed, "workers": workers, "points_per_part": points}
+    config = BenchConfig(corrector, isolation="in-process", corrector_options=options, **settings)
     t0 = time.perf_counter()
     df, metrics = run_metrics(run_benchmark(made, config, progress=False))
     return {

@@ -136,13 +136,16 @@ class Recorder:
         return [("correct", p.pose) for p in view.parts]
 
 
-def test_step_pictures_are_the_images_of_the_run():
+@pytest.mark.parametrize("track", ["eca", "style"])
+def test_step_pictures_are_the_images_of_the_run(track):
     """The noisy copy and the assembler's render the report draws are, pixel for pixel, what
-    the run gave the assembler and the corrector."""
+    the run gave the assembler and the corrector (on the style track too: its manual image is
+    drawn in the track's style)."""
     Recorder.seen.clear()
     config = BenchConfig(
         corrector=f"{__name__}:Recorder",
         corrector_view="noisy",
+        track=track,
         image_size=128,
         points_per_part=5,
         seed=3,
@@ -187,7 +190,8 @@ def test_runs_on_other_manuals_seeds_or_tracks_are_refused(runs, tmp_path):
     assert r.exit_code == 2
     lines = r.output.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("Error: runs differ in manuals")
-    for key, value in (("seed", 7), ("noise", "gaussian:sigma=25"), ("corrector_view", "noisy")):
+    changes = (("seed", 7), ("noise", "gaussian:sigma=25"), ("corrector_view", "noisy"))
+    for key, value in (*changes, ("track", "style")):
         copy = tmp_path / f"copy-{key}"
         shutil.copytree(runs / "random", copy)
         results = json.loads((copy / "results.json").read_text())

@@ -10,6 +10,7 @@ import json
 import numpy as np
 import pytest
 from test_correctors import PINNED, pinned_views
+from test_styles import draw
 
 from benchmark.correctors.base import CorrectorEnv, ViewPart
 from benchmark.correctors.features import features, paper_of
@@ -18,22 +19,16 @@ from benchmark.errors import BenchError
 from benchmark.registry import corrector_options
 from legoeca.assembly import Assembly, Placement
 from legoeca.labels import match_and_label
-from legoeca.manual import ManualConfig, generate_manual
 from legoeca.parts import default_catalog
 from legoeca.render import Renderer
-from legoeca.render.styles import get_style
-from legoeca.scene import scene_items
+from legoeca.render.styles import PLAIN, get_style
 
 BOOKLET = get_style("booklet")
 
 
 @pytest.fixture(scope="module")
 def drawn():
-    manual = generate_manual(7, ManualConfig(min_steps=8, max_steps=8, image_size=256))
-    items = scene_items(manual.placements)
-    with Renderer(256, 256) as renderer:
-        plain = renderer.render(items, manual.camera)
-        styled = renderer.render(items, manual.camera, style=BOOKLET)
+    _, (plain, styled) = draw((PLAIN, BOOKLET))
     return plain, styled
 
 

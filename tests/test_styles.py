@@ -13,7 +13,7 @@ from legoeca.errors import UserError
 from legoeca.manual import ManualConfig, generate_manual
 from legoeca.render import Renderer
 from legoeca.render.shading import LINE_GREY_ON_DARK
-from legoeca.render.styles import PLAIN, STYLES, get_style
+from legoeca.render.styles import PLAIN, STYLES, Style, get_style
 from legoeca.scene import scene_items
 
 BOOKLET = get_style("booklet")
@@ -23,15 +23,18 @@ MIN_MEAN_DIFFERENCE = 20.0
 SILHOUETTE_TOLERANCE = 0.01
 
 
-@pytest.fixture(scope="module")
-def drawn():
+def draw(styles: tuple[Style, ...]) -> tuple[list, list]:
+    """The items of an 8-step manual (256 px) and its renders in each of ``styles``, in order,
+    on one renderer."""
     manual = generate_manual(7, ManualConfig(min_steps=8, max_steps=8, image_size=256))
     items = scene_items(manual.placements)
     with Renderer(256, 256) as renderer:
-        plain = renderer.render(items, manual.camera)
-        styled = renderer.render(items, manual.camera, style=BOOKLET)
-        again = renderer.render(items, manual.camera, style=PLAIN)
-        styled_again = renderer.render(items, manual.camera, style=BOOKLET)
+        return items, [renderer.render(items, manual.camera, style=s) for s in styles]
+
+
+@pytest.fixture(scope="module")
+def drawn():
+    items, (plain, styled, again, styled_again) = draw((PLAIN, BOOKLET, PLAIN, BOOKLET))
     return items, plain, styled, again, styled_again
 
 

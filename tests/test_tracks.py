@@ -9,6 +9,7 @@ import json
 import numpy as np
 import pytest
 from click.testing import CliRunner
+from test_bench_cli import TINY_RUN
 
 from benchmark.cli import main
 from benchmark.config import BenchConfig
@@ -20,25 +21,8 @@ from legoeca.manual import KIND_WEIGHTS, Manual, ManualConfig, generate_manual
 from legoeca.parts import default_catalog
 from legoeca.render.styles import get_style
 
-ONE_MANUAL = [
-    "--manuals",
-    "1",
-    "--min-steps",
-    "3",
-    "--max-steps",
-    "3",
-    "--image-size",
-    "128",
-    "--points-per-part",
-    "20",
-    "--pictures",
-    "0",
-    "--isolation",
-    "in-process",
-    "--no-progress",
-    "--seed",
-    "1",
-]
+#: test_bench_cli's tiny run cut to one manual, no pictures, the corrector in this process
+ONE_MANUAL = [*TINY_RUN, "--manuals", "1", "--pictures", "0", "--isolation", "in-process"]
 #: sha256 of per_part.csv of `legoeca-bench run identity` + ONE_MANUAL at commit 6f7acb9,
 #: before tracks existed (its default noise was gaussian:sigma=40)
 PER_PART_BEFORE_TRACKS = "2fe05c7e7acaa7975ba94676f6bde45df7aaaba62af11c8d4ebaedf837ef65de"

@@ -44,9 +44,10 @@ def main() -> None:
 @main.command("list")
 @user_errors
 def list_cmd() -> None:
-    """Show the known correctors and trainers, one line each, with their options."""
+    """Show the known correctors, trainers and tracks, one line each, with their options."""
     from benchmark import trainers
     from benchmark.registry import CORRECTORS, describe
+    from benchmark.tracks import TRACKS
     from legoeca.plugins import declared_options, find
 
     rows = describe()
@@ -64,6 +65,9 @@ def list_cmd() -> None:
             click.echo(f"  {'':<{width}}    {step_name}: {step.summary}")
             for option in step.OPTIONS:
                 click.echo(f"  {'':<{width}}      -o {option.describe()}")
+    click.echo("tracks (legoeca-bench run MODEL --track NAME; docs/BENCHMARK.md, Tracks):")
+    for track in TRACKS.values():
+        click.echo(f"  {track.name:<{width}}  {track.summary}")
 
 
 @main.command()

@@ -68,7 +68,10 @@ class ManualConfig:
         if self.kind_weights is not None:
             unknown = sorted(set(dict(self.kind_weights)) - set(KIND_WEIGHTS))
             if unknown or any(w < 0 for _, w in self.kind_weights):
-                raise ValueError(f"kind_weights: unknown kinds or negative weights {unknown}")
+                raise ValueError(
+                    f"kind_weights {[list(p) for p in self.kind_weights]}: kinds must be among "
+                    f"{', '.join(KIND_WEIGHTS)} and weights non-negative"
+                )
 
     def weights_of_kinds(self) -> dict[str, float]:
         """The relative frequency of each part kind among the parts a step adds."""

@@ -151,6 +151,12 @@ def test_kind_weights_round_trip_and_stay_out_of_default_json():
         ManualConfig(kind_weights=(("wheel", 1.0),))
 
 
+def test_list_shows_the_tracks():
+    lines = CliRunner().invoke(main, ["list"]).output.splitlines()
+    start = next(i for i, line in enumerate(lines) if line.startswith("tracks "))
+    assert [line.split()[0] for line in lines[start + 1 :]] == list(TRACKS)
+
+
 def test_tracks_are_declared():
     assert set(TRACKS) == {"eca", "unseen", "style"}
     assert get_track("eca").style == "plain" and get_track("style").style == "booklet"

@@ -4,9 +4,11 @@ The benchmark's default noise should put the assembler-alone row (setwise, on on
 manuals) where the paper's MEPNet row is: component accuracy 38.58 %, step accuracy 28.66 %,
 MTC 66.46 % (docs/BENCHMARK.md, "Calibration"). This script prints that curve: for each sigma
 it runs the `identity` corrector (whose row is the assembler's) on the same manuals and reports
-the three metrics. Tune on one run seed, then check the chosen sigma on another:
+the three metrics. A sigma is written as `--noise` writes it: a number, a uniform range `A-B`
+drawn per step, or equiprobable levels `A/B/C` (docs/BENCHMARK.md, "Noise"). Tune on one run
+seed, then check the chosen sigma on another:
 
-    python perf/calibrate_noise.py --sigmas 0,40,80,120 --manuals 12 --seed 101
+    python perf/calibrate_noise.py --sigmas 0,40,20-70,0/80 --manuals 12 --seed 101
     python perf/calibrate_noise.py --sigmas 60 --manuals 30 --seed 0
     python perf/calibrate_noise.py --sigmas 40 --manuals 16 --seed 101 --track unseen
 
@@ -35,13 +37,13 @@ PAPER_ROWS = {
 
 
 def assembler_row(
-    manuals: list, sigma: float, seed: int, workers: int, points: int, track: str = "eca"
+    manuals: list, sigma: str, seed: int, workers: int, points: int, track: str = "eca"
 ) -> dict:
-    """The assembler-alone metrics of one noise level on these manuals."""
+    """The assembler-alone metrics of one noise sigma (`--noise`'s sigma text) on these manuals."""
     config = BenchConfig(
         corrector="identity",
         track=track,
-        noise=f"gaussian:sigma={sigma:g}",
+        noise=f"gaussian:sigma={sigma}",
         seed=seed,
         workers=workers,
         points_per_part=points,
@@ -61,7 +63,9 @@ def assembler_row(
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--sigmas", default="0,40,80,120,160", help="comma-separated sigmas")
+    parser.add_argument(
+        "--sigmas", default="0,40,80,120,160", help="comma-separated sigmas: S, A-B or A/B/C"
+    )
     parser.add_argument("--manuals", type=int, default=12, help="test manuals per sigma")
     parser.add_argument("--seed", type=int, default=101, help="benchmark run seed")
     parser.add_argument("--workers", type=int, default=2)
@@ -73,18 +77,18 @@ def main() -> None:
     manuals = track.generated(args.manuals, args.seed, track.generator_config(None, None))
     steps = sum(len(m.steps) for m in manuals)
     print(f"{len(manuals)} manuals ({steps} steps), run seed {args.seed}, track {track.name}")
-    print(f"{'sigma':>6} {'component':>10} {'step':>8} {'MTC':>8} {'parts':>6} {'s':>6}")
+    print(f"{'sigma':>9} {'component':>10} {'step':>8} {'MTC':>8} {'parts':>6} {'s':>6}")
     paper = PAPER_ROWS.get(track.name, PAPER_ROWS["eca"])
     print(
-        f"{'paper':>6} {100 * paper['component']:9.2f}% {100 * paper['step']:7.2f}% "
+        f"{'paper':>9} {100 * paper['component']:9.2f}% {100 * paper['step']:7.2f}% "
         f"{100 * paper['mtc']:7.2f}%"
     )
     curve = []
-    for sigma in (float(s) for s in args.sigmas.split(",")):
+    for sigma in (s.strip() for s in args.sigmas.split(",")):
         row = assembler_row(manuals, sigma, args.seed, args.workers, args.points, track.name)
         curve.append(row)
         print(
-            f"{sigma:6g} {100 * row['component']:9.2f}% {100 * row['step']:7.2f}% "
+            f"{sigma:>9} {100 * row['component']:9.2f}% {100 * row['step']:7.2f}% "
             f"{100 * row['mtc']:7.2f}% {row['parts']:6d} {row['seconds']:6.0f}",
             flush=True,
         )

@@ -7,7 +7,7 @@ World units are LDU with y up (docs/CONVENTIONS.md §1).
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from functools import cached_property
 
 import numpy as np
@@ -81,6 +81,23 @@ class Camera:
     @property
     def ldu_per_pixel(self) -> float:
         return 2.0 * self.xmag / self.width
+
+    def crop(self, top: float, left: float, side: float, size: int) -> Camera:
+        """The camera that sees the square of this camera's image whose top-left corner is
+        pixel (`left`, `top`) and whose side is `side` pixels, drawn at `size` x `size`
+        pixels (the same view, narrowed: `Renderer.render_part` crops)."""
+        lpp = self.ldu_per_pixel
+        right_ldu = (left + side / 2 - self.width / 2) * lpp
+        up_ldu = (self.height / 2 - top - side / 2) * lpp
+        pose = self.pose()
+        target = np.asarray(self.target, float) + right_ldu * pose[:3, 0] + up_ldu * pose[:3, 1]
+        return replace(
+            self,
+            target=tuple(float(v) for v in target),
+            half_extent=side * lpp / 2,
+            width=int(size),
+            height=int(size),
+        )
 
     def to_dict(self) -> dict:
         return asdict(self)

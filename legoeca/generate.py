@@ -39,6 +39,7 @@ from .seeds import DEFAULT_SPLITS, copies_rng, manual_seed, noise_rng, split_of
 from .shards.manifest import Manifest, ShardEntry, legoeca_version, read_manifest
 from .shards.schema import (
     MANIFEST,
+    SCHEMA_VERSION,
     SHARD_PATTERN,
     TEMP_SUFFIX,
     ExampleRecord,
@@ -327,6 +328,11 @@ def _resume_plan(config: GenerateConfig, out_dir: Path, log: Callable[[str], Non
     if not (out_dir / MANIFEST).exists():
         return fresh
     old = read_manifest(out_dir)
+    if old.schema_version != SCHEMA_VERSION:
+        raise UserError(
+            f"{out_dir} holds a dataset of schema version {old.schema_version}, this legoeca "
+            f"writes {SCHEMA_VERSION}; use a new --out or empty it"
+        )
     diff = differing_keys(old.config, config.to_dict(), ignore=GenerateConfig.RUN_ONLY)
     if diff or old.seed != config.seed:
         raise UserError(

@@ -250,6 +250,18 @@ def test_other_config_in_the_folder_is_refused(reference, tmp_path):
         run_generate(tiny(noise=NoiseConfig(sigma_min=1, sigma_max=2)), d, progress=False)
 
 
+def test_folder_of_another_schema_version_is_refused(reference, tmp_path):
+    """A folder written before the part crops changed (schema 1) is not resumed into."""
+    out, _ = reference
+    d = tmp_path / "d"
+    shutil.copytree(out, d)
+    m = json.loads((d / "manifest.json").read_text())
+    m["schema_version"] = 1
+    (d / "manifest.json").write_text(json.dumps(m))
+    with pytest.raises(UserError, match="schema version 1, this legoeca writes 2"):
+        run_generate(tiny(), d, progress=False)
+
+
 def test_unwritable_folder_is_a_user_error(tmp_path):
     blocker = tmp_path / "file"
     blocker.write_text("x")

@@ -186,6 +186,45 @@ def test_render_part_crop(renderer, scene):
     assert full.color.shape == (512, 512, 3) and full.masks is None and full.depth is None
 
 
+def test_crop_draws_the_part_where_the_frame_shows_it(renderer, scene):
+    """A crop is drawn directly in its square (Camera.crop), at 1x when the square is at most
+    the crop and at 2x then resized when it is wider: its mask is the full frame's mask, cut
+    to the square and sampled, but for pixels on the part's outline."""
+    items, cam = scene
+    for crop in (32, 256):  # the squares here are wider than 32 and narrower than 256
+        for item in items:
+            top, left, side = renderer.crop_square(item, cam)
+            assert 32 < side < 256
+            part = renderer.render_part(item, cam, crop=crop, masks=True, depth=True)
+            full = renderer.render([item], cam, color=False, masks=True, depth=False).masks
+            idx = np.floor((np.arange(crop) + 0.5) * side / crop).astype(int)
+            cut = full[top + idx][:, left + idx] >= 0
+            drawn = part.masks >= 0
+            assert (drawn & cut).sum() / (drawn | cut).sum() > 0.9
+            assert (part.depth[drawn] > 0).all() and (part.depth[~drawn] == 0).all()
+            if crop > side:  # drawn at its own size: white exactly off the part
+                assert (part.color[~drawn] == 255).all()
+            assert (part.color[~drawn] == 255).all(axis=1).mean() > 0.75  # but the outline
+
+
+def test_crops_are_the_same_bytes_from_any_renderer(renderer, scene):
+    items, cam = scene
+    first = [renderer.render_part(it, cam, crop=64).color for it in items]
+    renderer.render(items, cam)  # other frames in between change nothing
+    with Renderer(512, 512) as fresh:
+        for it, want in zip(reversed(items), reversed(first), strict=True):
+            np.testing.assert_array_equal(fresh.render_part(it, cam, crop=64).color, want)
+            np.testing.assert_array_equal(renderer.render_part(it, cam, crop=64).color, want)
+
+
+def test_crop_of_a_part_out_of_view_is_the_whole_frame(renderer, scene):
+    items, cam = scene
+    away = RenderItem(items[0].mesh, pose(5000, 0, 0), RED)
+    assert renderer.crop_square(away, cam) == (0, 0, 512)
+    part = renderer.render_part(away, cam, crop=64, masks=True)
+    assert (part.color == 255).all() and (part.masks == -1).all()
+
+
 def test_only_requested_outputs(renderer, scene):
     items, cam = scene
     res = renderer.render(items, cam, color=False, masks=True, depth=False)

@@ -231,7 +231,7 @@ def test_manifest_is_stable_json(dataset):
     text = (dataset / "manifest.json").read_text()
     m = json.loads(text)
     assert [s["file"] for s in m["shards"]] == ["shard-00000.h5", "shard-00001.h5"]
-    assert m["complete"] is True and m["schema_version"] == 1
+    assert m["complete"] is True and m["schema_version"] == 2
     digest = hashlib.sha256((dataset / "shard-00000.h5").read_bytes()).hexdigest()
     assert m["shards"][0]["sha256"] == digest
 

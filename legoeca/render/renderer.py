@@ -4,6 +4,7 @@ One `pyrender.OffscreenRenderer` and one persistent `pyrender.Scene` live as lon
 `Renderer`; part meshes are uploaded once per trimesh object and reused. Each frame is a single
 segmentation pass with our shaders (`glsl`: id colour + lighting term, depth test on), from
 which `shading` derives the masks, the depth and the lit, outlined colour image.
+Part crops are drawn at their own size, in crop-sized companion renderers (`render_part`).
 """
 
 from __future__ import annotations
@@ -24,6 +25,7 @@ from legoeca.render.backend import select_backend
 from legoeca.render.fixes import import_pyrender
 
 CROP_MARGIN = 0.08  # fraction of the part's extent kept free around it in `render_part` crops
+CROP_SUPERSAMPLE = 2  # a crop whose square is wider than the crop is drawn this much larger
 _DEPTH_PAD = 1.0  # LDU kept free in front of / behind the scene's depth range
 REMEMBERED = 3  # scenes drawn with `reuse=True` that a renderer keeps (see `Renderer.render`)
 
@@ -80,11 +82,15 @@ class Renderer:
         # (scene key, the items' meshes, full result) of the last scenes drawn with reuse=True;
         # the meshes are held so that no key's mesh id can be reused by another mesh
         self._remembered: deque[tuple[tuple, list, RenderResult]] = deque(maxlen=REMEMBERED)
+        self._companions: dict[int, Renderer] = {}  # crop-sized renderers (`_sized`)
 
     # -- lifetime -------------------------------------------------------------------------------
 
     def close(self) -> None:
         """Free the GL context and every uploaded mesh; the renderer cannot be used afterwards."""
+        for other in self._companions.values():
+            other.close()
+        self._companions.clear()
         if self._offscreen is not None:
             self._offscreen.delete()
             self._offscreen = None
@@ -169,23 +175,57 @@ class Renderer:
         masks: bool = False,
         depth: bool = False,
     ) -> RenderResult:
-        """One part alone at its pose through `camera`, optionally cropped square and resized.
+        """One part alone at its pose through `camera`, optionally as a square crop.
 
-        With `crop`, a tight square around the part (CROP_MARGIN free) is resized to `crop` x
-        `crop` pixels (bilinear for colour, nearest for masks and depth); the whole frame if the
-        part is out of view.
+        With `crop`, the square `crop_square` gives is drawn directly at `crop` x `crop`
+        pixels (the camera narrowed to it, `Camera.crop`); a square wider than `crop` frame
+        pixels is drawn at CROP_SUPERSAMPLE times that and resized down (bilinear for colour,
+        nearest for masks and depth), the antialiasing of a downscale (docs/SHARDS.md).
         """
-        full = self.render(
-            [item], camera, color=color, masks=masks or crop is not None, depth=depth
-        )
         if crop is None:
-            return full
-        box = _square_box(full.masks >= 0, CROP_MARGIN)
-        return RenderResult(
-            color=None if full.color is None else _crop_color(full.color, box, crop),
-            depth=None if full.depth is None else _crop_nearest(full.depth, box, crop, 0.0),
-            masks=_crop_nearest(full.masks, box, crop, -1) if masks else None,
+            return self.render([item], camera, color=color, masks=masks, depth=depth)
+        top, left, side = self.crop_square(item, camera)
+        size = crop if side <= crop else CROP_SUPERSAMPLE * crop
+        drawn = self._sized(size).render(
+            [item], camera.crop(top, left, side, size), color=color, masks=masks, depth=depth
         )
+        if size == crop:
+            return drawn
+        return RenderResult(
+            color=None if drawn.color is None else _shrink_color(drawn.color, crop),
+            depth=None if drawn.depth is None else _shrink_nearest(drawn.depth, crop),
+            masks=None if drawn.masks is None else _shrink_nearest(drawn.masks, crop),
+        )
+
+    def crop_square(self, item: RenderItem, camera: Camera) -> tuple[int, int, int]:
+        """(top, left, side) in `camera`'s pixels of the square a `render_part` crop covers,
+        computed from the part's projected vertices without drawing: centred on the part's
+        projected box (clipped to the image), with CROP_MARGIN of its longer side free on
+        each side plus a pixel; the whole image, centred, when the part is out of view. It
+        is the square of the part's drawn pixels within a pixel (docs/SHARDS.md)."""
+        t = np.asarray(item.transform, float)
+        uv, _ = camera.project(np.asarray(item.mesh.vertices, float) @ t[:3, :3].T + t[:3, 3])
+        size = np.array([camera.width, camera.height], float)
+        lo = np.clip(uv.min(axis=0, initial=np.inf), 0.0, size)
+        hi = np.clip(uv.max(axis=0, initial=-np.inf), 0.0, size)
+        if not np.all(hi > lo):
+            side = max(camera.width, camera.height)
+            return (camera.height - side) // 2, (camera.width - side) // 2, side
+        side = int(np.ceil(float(np.max(hi - lo)) * (1.0 + 2.0 * CROP_MARGIN))) + 2
+        (col, row) = (lo + hi) / 2
+        return int(round(row - side / 2)), int(round(col - side / 2)), side
+
+    def _sized(self, size: int) -> Renderer:
+        """This renderer's companion of `size` x `size` pixels (its own GL buffer, made on
+        first use, closed with this one): what crops are drawn in."""
+        if size == self.width == self.height:
+            return self
+        if self._offscreen is None:
+            raise RuntimeError("Renderer is closed")
+        other = self._companions.get(size)
+        if other is None:
+            other = self._companions[size] = Renderer(size, size, backend=self.backend)
+        return other
 
     # -- internals ------------------------------------------------------------------------------
 
@@ -301,36 +341,12 @@ def _depth_range(
     return znear, max(float(d.max()) + pad, znear + 1.0)
 
 
-def _square_box(mask: np.ndarray, margin: float) -> tuple[int, int, int]:
-    """(top, left, side) of a square around the True pixels, `margin` of their extent free."""
-    rows, cols = np.flatnonzero(mask.any(axis=1)), np.flatnonzero(mask.any(axis=0))
-    if rows.size == 0:
-        side = max(mask.shape)
-        return (mask.shape[0] - side) // 2, (mask.shape[1] - side) // 2, side
-    r0, r1, c0, c1 = rows[0], rows[-1] + 1, cols[0], cols[-1] + 1
-    side = int(np.ceil(max(r1 - r0, c1 - c0) * (1.0 + 2.0 * margin))) + 2
-    return int(round((r0 + r1 - side) / 2)), int(round((c0 + c1 - side) / 2)), side
+def _shrink_color(img: np.ndarray, size: int) -> np.ndarray:
+    """A square colour image resized (bilinear, antialiased) to `size` x `size`."""
+    return np.asarray(Image.fromarray(img).resize((size, size), Image.Resampling.BILINEAR))
 
 
-def _cut(img: np.ndarray, box: tuple[int, int, int], fill: float) -> np.ndarray:
-    """The square `box` of `img`, padded with `fill` where it leaves the image."""
-    top, left, side = box
-    out = np.full((side, side) + img.shape[2:], fill, img.dtype)
-    r0, c0 = max(top, 0), max(left, 0)
-    r1, c1 = min(top + side, img.shape[0]), min(left + side, img.shape[1])
-    if r1 > r0 and c1 > c0:
-        out[r0 - top : r1 - top, c0 - left : c1 - left] = img[r0:r1, c0:c1]
-    return out
-
-
-def _crop_color(img: np.ndarray, box: tuple[int, int, int], size: int) -> np.ndarray:
-    """Square crop of a colour image resized (bilinear, antialiased) to `size` x `size`."""
-    square = Image.fromarray(_cut(img, box, 255))
-    return np.asarray(square.resize((size, size), Image.Resampling.BILINEAR))
-
-
-def _crop_nearest(img: np.ndarray, box: tuple[int, int, int], size: int, fill: float) -> np.ndarray:
-    """Square crop resized by nearest-neighbour sampling (for ids and depth)."""
-    square = _cut(img, box, fill)
-    idx = ((np.arange(size) + 0.5) * (square.shape[0] / size)).astype(np.intp)
-    return square[idx][:, idx]
+def _shrink_nearest(img: np.ndarray, size: int) -> np.ndarray:
+    """A square image resized by nearest-neighbour sampling (for ids and depth)."""
+    idx = ((np.arange(size) + 0.5) * (img.shape[0] / size)).astype(np.intp)
+    return img[idx][:, idx]

@@ -14,7 +14,8 @@ import numpy as np
 from ..assembly import GRID_SHAPE, STATUSES, Placement, Pose
 from ..seeds import SPLITS as SPLITS
 
-SCHEMA_VERSION = 1
+# 2: part images drawn at their own size (1: cut from a full frame); docs/SHARDS.md, "Part crops"
+SCHEMA_VERSION = 2
 SHARD_PATTERN = "shard-{:05d}.h5"
 MANIFEST = "manifest.json"
 TEMP_SUFFIX = ".tmp"

@@ -40,7 +40,8 @@ class Preset:
 
 
 # rates from `legoeca generate --preset paper --manuals 16 --shard-size 4 --workers 2` on the
-# reference machine (docs/SHARDS.md, Presets; CPU seconds after the third round of speed-ups)
+# reference machine (docs/SHARDS.md, Presets: CPU seconds after the third round of speed-ups,
+# 21.6, times 0.87 for part crops drawn at their own size; bytes with those crops)
 PRESETS = {
     "paper": Preset(
         name="paper",
@@ -48,8 +49,8 @@ PRESETS = {
         noise="gaussian:sigma=100-180,copies=9",
         target_examples=120_000,
         examples_per_manual=84.3,
-        cpu_seconds_per_manual=21.6,
-        bytes_per_example=36_700.0,
+        cpu_seconds_per_manual=18.9,
+        bytes_per_example=26_500.0,
     ),
 }
 

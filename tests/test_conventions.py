@@ -83,7 +83,7 @@ def test_units_grid_camera_and_image_numbers_are_the_codes():
     assert f"elevation {_g(DEFAULT_ELEVATION)}° and azimuth {_g(DEFAULT_AZIMUTH)}°" in s5
     assert f"{manual.image_size} × {manual.image_size} pixels by default" in s5
     crop = GenerateConfig().part_crop
-    assert f"resized to {crop} × {crop}" in s5
+    assert f"at {crop} × {crop}" in s5
     assert f"`ManualConfig.min_visible` = {_g(manual.min_visible)}" in s5
 
 

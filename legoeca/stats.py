@@ -104,7 +104,7 @@ def compute_stats(
     entries = sorted(manifest.shards, key=lambda s: s.index)
     for entry in tqdm(entries, desc="stats", unit="shard", disable=not progress):
         try:
-            check_shard(folder, entry)
+            check_shard(folder, entry, manifest.schema_version)
         except UserError as exc:
             if not allow_partial:
                 raise

@@ -222,6 +222,37 @@ def test_validate_catches_schema_version_and_incomplete_run(dataset, tmp_path):
         validate(tmp_path)
 
 
+def _as_schema(folder, version, shards=None):
+    """Stamp `folder`'s shards `shards` with schema `version` (default: every shard, and the
+    manifest too), keeping the manifest's checksums true."""
+    import h5py
+
+    m = json.loads((folder / "manifest.json").read_text())
+    if shards is None:
+        m["schema_version"] = version
+    for s in m["shards"]:
+        if shards is None or s["file"] in shards:
+            with h5py.File(folder / s["file"], "a") as f:
+                f.attrs["schema_version"] = version
+        s["sha256"] = hashlib.sha256((folder / s["file"]).read_bytes()).hexdigest()
+    (folder / "manifest.json").write_text(json.dumps(m))
+
+
+def test_schema_1_folders_are_read_but_each_shard_must_match_its_manifest(dataset, tmp_path):
+    """Schema 1 differs only in how part images were drawn (docs/SHARDS.md, "Part crops"):
+    its folders validate and read as before; a shard of another version than its manifest's
+    is refused by name."""
+    d = copy_dataset(dataset, tmp_path / "v1")
+    _as_schema(d, 1)
+    assert validate(d).schema_version == 1
+    want = [ex.row for ex in open_dataset(dataset).examples()]
+    assert [ex.row for ex in open_dataset(d).examples()] == want
+    mixed = copy_dataset(dataset, tmp_path / "mixed")
+    _as_schema(mixed, 1, shards={"shard-00001.h5"})
+    with pytest.raises(UserError, match="shard-00001.h5: schema version 1, expected 2"):
+        validate(mixed)
+
+
 def test_shard_examples_streams_one_file(dataset):
     rows = [ex.row for ex in shard_examples(dataset / "shard-00001.h5")]
     assert rows == list(range(len(rows))) and rows

@@ -14,7 +14,7 @@ from ..assembly import STATUSES, Pose
 from ..errors import UserError
 from ..manual import Manual
 from .manifest import Manifest, read_manifest
-from .schema import SCHEMA_VERSION, SPLITS, pose_from_row, unpack_occupancy
+from .schema import READABLE_VERSIONS, SPLITS, pose_from_row, unpack_occupancy
 
 
 class _Source:
@@ -101,9 +101,10 @@ def shard_examples(path: Path, split: str | None = None) -> Iterator[Example]:
     """The examples of one shard file, in stored order (the file stays open while iterated)."""
     source = _Source(Path(path))
     with h5py.File(path, "r") as f:
-        if int(f.attrs.get("schema_version", -1)) != SCHEMA_VERSION:
+        if int(f.attrs.get("schema_version", -1)) not in READABLE_VERSIONS:
             raise UserError(
-                f"{path}: schema version {f.attrs.get('schema_version')} is not {SCHEMA_VERSION}"
+                f"{path}: schema version {f.attrs.get('schema_version')} is not one of "
+                f"{', '.join(map(str, READABLE_VERSIONS))}"
             )
         if "step" not in f["examples"]:
             return

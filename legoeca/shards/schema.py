@@ -16,6 +16,8 @@ from ..seeds import SPLITS as SPLITS
 
 # 2: part images drawn at their own size (1: cut from a full frame); docs/SHARDS.md, "Part crops"
 SCHEMA_VERSION = 2
+# versions a reader can read: their tables are the same, only how part images were drawn differs
+READABLE_VERSIONS = (1, 2)
 SHARD_PATTERN = "shard-{:05d}.h5"
 MANIFEST = "manifest.json"
 TEMP_SUFFIX = ".tmp"

@@ -8,13 +8,13 @@ import h5py
 
 from ..errors import UserError
 from .manifest import Manifest, ShardEntry, read_manifest
-from .schema import SCHEMA_VERSION
+from .schema import READABLE_VERSIONS, SCHEMA_VERSION
 from .writer import sha256_file
 
 
-def check_shard(folder: Path | str, entry: ShardEntry) -> None:
-    """UserError naming the shard unless it is present, intact (sha256), of this schema and
-    holds the counts the manifest gives."""
+def check_shard(folder: Path | str, entry: ShardEntry, version: int = SCHEMA_VERSION) -> None:
+    """UserError naming the shard unless it is present, intact (sha256), of schema `version`
+    (its manifest's) and holds the counts the manifest gives."""
     path = Path(folder) / entry.file
     if not path.is_file():
         raise UserError(f"{path}: missing")
@@ -37,10 +37,8 @@ def check_shard(folder: Path | str, entry: ShardEntry) -> None:
             }
     except (OSError, KeyError) as exc:
         raise UserError(f"{path}: unreadable HDF5 ({exc})") from None
-    if got["schema_version"] != SCHEMA_VERSION:
-        raise UserError(
-            f"{path}: schema version {got['schema_version']}, expected {SCHEMA_VERSION}"
-        )
+    if got["schema_version"] != version:
+        raise UserError(f"{path}: schema version {got['schema_version']}, expected {version}")
     for key in ("manuals", "steps", "examples"):
         want = getattr(entry, key)
         if got[key] != want or rows[key] != want:
@@ -52,13 +50,13 @@ def validate(folder: Path | str) -> Manifest:
     shard and what is wrong (missing, checksum, schema version, counts, or an incomplete run)."""
     folder = Path(folder)
     manifest = read_manifest(folder)
-    if manifest.schema_version != SCHEMA_VERSION:
+    if manifest.schema_version not in READABLE_VERSIONS:
         raise UserError(
             f"{folder}: manifest schema version {manifest.schema_version}, this "
-            f"legoeca reads {SCHEMA_VERSION}"
+            f"legoeca reads {', '.join(map(str, READABLE_VERSIONS))}"
         )
     for entry in sorted(manifest.shards, key=lambda s: s.index):
-        check_shard(folder, entry)
+        check_shard(folder, entry, manifest.schema_version)
     if not manifest.complete:
         raise UserError(
             f"{folder}: incomplete run, {len(manifest.shards)} of "

@@ -13,7 +13,7 @@ CORRECTOR_VIEWS = ("clean", "noisy")
 #: The benchmark's default noise, calibrated so that the assembler-alone row lands on the
 #: paper's MEPNet row (docs/BENCHMARK.md, "Calibration"; `perf/calibrate_noise.py`). It is
 #: lower than the dataset's default on purpose: the two answer different questions.
-DEFAULT_NOISE = "gaussian:sigma=40"
+DEFAULT_NOISE = "gaussian:sigma=45"
 DEFAULT_TRACK = "eca"  # the test setting of a run (benchmark.tracks)
 ISOLATIONS = ("sandbox", "in-process")
 #: The sealed corrector's limits (docs/SEAL.md, "Limits"): its data memory (heap and private

@@ -41,9 +41,8 @@ def prepare_cost(data: Path, config) -> dict:
 
 def first_items(data: Path, config, n: int = 2) -> list[dict]:
     """The first `n` train or val examples of `data` prepared for `config` (as the cache would)."""
-    import torch
 
-    from benchmark.scanet.data import PartTable, pixel_index, prepare_stored
+    from benchmark.scanet.data import PartTable, prepare_from_manual
     from legoeca.parts import default_catalog
     from legoeca.shards import open_dataset
 
@@ -54,17 +53,7 @@ def first_items(data: Path, config, n: int = 2) -> list[dict]:
     for ex in reader.examples():
         if ex.split == "test":
             continue
-        manual = manuals[ex.manual_index]
-        items.append(
-            prepare_stored(
-                config,
-                table,
-                ex,
-                manual.camera,
-                manual.shape_before(ex.step, table.catalog),
-                torch.from_numpy(pixel_index(manual.camera, config)),
-            )
-        )
+        items.append(prepare_from_manual(config, table, ex, manuals[ex.manual_index]))
         if len(items) == n:
             return items
     return items

@@ -22,7 +22,7 @@ from benchmark.errors import BenchError
 from benchmark.scanet.cache import CACHE_JSON, CachedExamples, prepare_cache
 from benchmark.scanet.checkpoint import load_checkpoint
 from benchmark.scanet.config import ScanetConfig, load_config
-from benchmark.scanet.data import PartTable, collate, pixel_index, pool_grid, prepare_stored
+from benchmark.scanet.data import PartTable, collate, pool_grid, prepare_from_manual
 from benchmark.scanet.train import TrainOptions, train
 from legoeca.parts import default_catalog
 from legoeca.shards import open_dataset
@@ -72,15 +72,8 @@ def test_cached_examples_equal_a_fresh_preparation(data, tiny, cache):
     manuals = {e.index: e.manual for e in reader.manual_entries()}
     fresh = {}
     for ex in reader.examples():
-        manual = manuals[ex.manual_index]
-        fresh[(ex.manual_index, ex.step, ex.example, ex.split)] = prepare_stored(
-            tiny,
-            table,
-            ex,
-            manual.camera,
-            manual.shape_before(ex.step, table.catalog),
-            torch.from_numpy(pixel_index(manual.camera, tiny)),
-        )
+        key = (ex.manual_index, ex.step, ex.example, ex.split)
+        fresh[key] = prepare_from_manual(tiny, table, ex, manuals[ex.manual_index])
     seen = 0
     for split in ("train", "val"):
         ds = CachedExamples(cache, split)

@@ -254,6 +254,20 @@ def prepare_stored(
     )
 
 
+def prepare_from_manual(config: ScanetConfig, table: PartTable, example, manual) -> dict:
+    """`prepare_stored` with the true shape and pixel index built from `manual`
+    (`legoeca.manual.Manual`) alone, no cache: the reference a cached example must equal and
+    what measures preparation's cost (docs/SCANET.md, "Prepared examples")."""
+    return prepare_stored(
+        config,
+        table,
+        example,
+        manual.camera,
+        manual.shape_before(example.step, table.catalog),
+        torch.from_numpy(pixel_index(manual.camera, config)),
+    )
+
+
 def seat_tensors(
     camera: Camera,
     parts: Sequence[Part],

@@ -1,9 +1,10 @@
-"""Generation throughput on this machine, old part crops against new (for `make perf`, not a test).
+"""Generation throughput, the old renderer against the new (for `make perf`, not a test).
 
 Generates N manuals of a preset (default `paper`: 9 noisy copies per step) twice on the same
-manuals, with the same workers: once as legoeca does now and once with the part crops of the
-code before (docs/SHARDS.md, "Part crops"): each crop cut from a full frame and resized, which
-`full_frame_crop` below computes and which stays reachable only here. Then re-renders exactly
+manuals, with the same workers: once as legoeca does now and once as the code before the render
+floor's rework (docs/SHARDS.md, "Speed"): each part crop cut from a full frame and resized
+(`full_frame_crop` below, reachable only here), and every frame drawn by pyrender's own forward
+pass instead of `legoeca.render.draw`'s (`old_code`). Then re-renders exactly
 the images the dataset holds (step images, erroneous renders, part crops) both ways: the render
 floor. Time is CPU seconds summed over the workers (each task's own process time, every thread
 of the renderer included), so the ratios hold on a shared machine. Reports the whole run and the
@@ -36,6 +37,7 @@ from legoeca.generate import GenerateConfig, make_shard
 from legoeca.manual import Manual, ManualConfig
 from legoeca.noise import NoiseConfig
 from legoeca.presets import get_preset
+from legoeca.render import draw
 from legoeca.render.renderer import CROP_MARGIN, Renderer, RenderItem, RenderResult
 from legoeca.shards import shard_examples
 
@@ -94,24 +96,27 @@ def full_frame_crop(
 
 
 @contextlib.contextmanager
-def old_crops(old: bool) -> Iterator[None]:
-    """While open (and `old`), every `Renderer.render_part` of this process is the old one."""
+def old_code(old: bool) -> Iterator[None]:
+    """While open (and `old`), this process renders as the code before: every
+    `Renderer.render_part` is the full-frame crop, and every `Renderer` made draws with
+    pyrender's own forward pass (`legoeca.render.draw` not installed)."""
     if not old:
         yield
         return
-    new = Renderer.render_part
+    new_part, new_install = Renderer.render_part, draw.install
     Renderer.render_part = full_frame_crop
+    draw.install = lambda offscreen: None
     try:
         yield
     finally:
-        Renderer.render_part = new
+        Renderer.render_part, draw.install = new_part, new_install
 
 
 # ---------------------------------------------------------------- timed tasks (in the workers)
 def generate_shard(config: GenerateConfig, shard: int, out: str, old: bool) -> float:
     """Write one shard (the generator's own `make_shard`); its CPU seconds."""
     t0 = time.process_time()
-    with old_crops(old):
+    with old_code(old):
         make_shard(config, shard, Path(out))
     return time.process_time() - t0
 
@@ -131,7 +136,7 @@ def render_shard(path: str, crop: int, backend: str | None, old: bool) -> tuple[
             int(i): Manual.from_json(t.decode())
             for i, t in zip(f["manuals"]["index"][:], f["manuals"]["json"][:], strict=True)
         }
-    with Renderer(size, size, backend=backend) as r, old_crops(old):
+    with old_code(old), Renderer(size, size, backend=backend) as r:
         for m in manuals.values():
             count += sum(1 for _ in step_images(m, r, cat))
         for ex in shard_examples(Path(path)):

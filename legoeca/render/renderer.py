@@ -20,7 +20,7 @@ import trimesh
 from PIL import Image
 
 from legoeca.camera import Camera
-from legoeca.render import glsl, shading, styles
+from legoeca.render import draw, glsl, shading, styles
 from legoeca.render.backend import select_backend
 from legoeca.render.fixes import import_pyrender
 
@@ -75,6 +75,7 @@ class Renderer:
         self.width, self.height = int(width), int(height)
         self._offscreen = self._pr.OffscreenRenderer(self.width, self.height)
         self._programs = glsl.install(self._offscreen, shading.LIGHT)
+        draw.install(self._offscreen)
         self._scene = self._pr.Scene(bg_color=(0.0, 0.0, 0.0, 1.0))
         self._camera = self._pr.OrthographicCamera(xmag=1.0, ymag=1.0, znear=1.0, zfar=2.0)
         self._camera_node = self._scene.add(self._camera)
@@ -83,6 +84,7 @@ class Renderer:
         # the meshes are held so that no key's mesh id can be reused by another mesh
         self._remembered: deque[tuple[tuple, list, RenderResult]] = deque(maxlen=REMEMBERED)
         self._companions: dict[int, Renderer] = {}  # crop-sized renderers (`_sized`)
+        self._papers: dict[tuple[int, int, int], np.ndarray] = {}  # blank pages (`_paper`)
 
     # -- lifetime -------------------------------------------------------------------------------
 
@@ -166,7 +168,7 @@ class Renderer:
         z = shading.ortho_depth(lin, znear, zfar) if depth else None
         result = RenderResult(depth=z, masks=ids if masks else None)
         if color:
-            result.color = np.full((self.height, self.width, 3), style.paper, np.uint8)
+            result.color = self._paper(style.paper)
             box = shading.item_box(ids)
             if box is not None:  # only the items' bounding box needs work
                 z_box = shading.ortho_depth(lin[box], znear, zfar) if z is None else z[box]
@@ -239,6 +241,14 @@ class Renderer:
         return other
 
     # -- internals ------------------------------------------------------------------------------
+
+    def _paper(self, rgb: tuple[int, int, int]) -> np.ndarray:
+        """A fresh blank frame of paper colour `rgb` (a copy of one kept per colour: a copy is
+        much cheaper than `np.full`'s broadcast fill)."""
+        page = self._papers.get(rgb)
+        if page is None:
+            page = self._papers[rgb] = np.full((self.height, self.width, 3), rgb, np.uint8)
+        return page.copy()
 
     def _stage(
         self, items: list[RenderItem], camera: Camera

@@ -36,12 +36,10 @@ def test_noise_sigma_whole_and_general_paths_agree():
     assert 25 < fast < 35
 
 
-def test_ground_fallback_on_partial_maps_sees_every_level(monkeypatch):
-    """With a shape before, a colour's map holds only the levels its templates read; the
-    ground search (when lifting finds nothing) must still see the full map, explained pixels
-    included."""
-    from dataclasses import replace
-
+def test_ground_fallback_sees_the_whole_table_as_placed_parts_left_it(monkeypatch):
+    """The tables are computed where scoring reads them; the ground search (when lifting finds
+    nothing) must still see every level of every pixel, explained pixels capped at 0, and the
+    candidates must score as on a table computed whole beforehand."""
     import legoeca.assemblers.default as default
     from legoeca.assemblers import DefaultAssembler, StepInput, StepPart
     from legoeca.manual import ManualConfig, generate_manual
@@ -65,16 +63,18 @@ def test_ground_fallback_on_partial_maps_sees_every_level(monkeypatch):
         listed = tuple(StepPart(p.part_id, p.color) for p in m.steps[k].parts)
         step = StepInput(image, m.shape_before(k), listed, m.camera)
         a = DefaultAssembler(renderer=r)
-        ctx = a._context(step)
         pid, col = listed[0].part_id, listed[0].color
-        assert col in ctx.partial
-        full = replace(ctx, maps={c: ctx.ev.score_maps(c) for c in ctx.maps}, partial=frozenset())
-        hit = np.flatnonzero(full.maps[col].max(axis=0) > 0)[::3]
-        for maps in (ctx.maps, full.maps):
-            maps[col][:, hit] = np.minimum(maps[col][:, hit], 0.0)
-        shape = step.shape
-        got = a._candidates(ctx, shape, pid, ctx.maps[col], ctx.depth, col, [hit])
-        want = a._candidates(full, shape, pid, full.maps[col], full.depth, col)
-    assert len(want[0]) > 0 and len(seen) == 2
+        runs = []
+        for whole in (False, True):
+            ctx = a._context(step)
+            table = ctx.maps[col]
+            if whole:
+                table.full()
+            hit = np.flatnonzero(ctx.ev.score_table(col).full().max(axis=0) > 0)[::3]
+            table.explain(hit)
+            runs.append(a._candidates(ctx, step.shape, pid, table, ctx.depth))
+            assert (table.done == 1).all()
+    got, want = runs
+    assert len(want[0]) > 0 and len(seen) == 2 and (seen[0] > 0).any()
     assert np.array_equal(seen[0], seen[1])
     assert np.array_equal(got[0], want[0]) and np.array_equal(got[1], want[1])

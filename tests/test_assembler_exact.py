@@ -53,26 +53,36 @@ def _numpy_scores(points, rows, poses, table, depth_map, proj, tol):
     return np.where(vis, e, np.float32(0.0)).sum(axis=1)
 
 
-def test_compiled_scoring_equals_numpy_bit_for_bit():
+def test_compiled_scoring_on_a_lazy_table_equals_numpy_on_the_full_table():
+    """Scoring computes table entries as it reads them; its scores equal the numpy
+    formulation over the whole table (computed by the numpy passes), with some entries
+    computed beforehand and some pixels explained."""
     from legoeca.assemblers.scoring import score_points
     from legoeca.assemblers.templates import Projection
     from legoeca.camera import Camera
 
     rng = np.random.default_rng(5)
-    h, w = 60, 80
+    ev = _evidence(60, 80)
+    h, w = ev.changed.shape
     proj = Projection.of(Camera((0.0, 0.0, 0.0), 100.0, width=w, height=h))
-    table = rng.uniform(-1, 1, (11, (h + 2) * (w + 2))).astype(np.float32)
     depth_map = np.where(rng.random((h + 2, w + 2)) < 0.5, 0, rng.uniform(100, 900, (h + 2, w + 2)))
     depth_map = depth_map.astype(np.float32)
     points = rng.uniform(-60, 60, (300, 3))
     rows = rng.integers(0, 11, 300)
-    poses = np.column_stack([rng.integers(-40, 40, (2500, 3)), rng.integers(0, 4, 2500)]).astype(
-        np.int32
-    )
+    poses = np.column_stack([rng.integers(-8, 8, (2500, 3)), rng.integers(0, 4, 2500)])
+    poses = poses.astype(np.int32)
+    table = ev.score_table(4)
+    explained = rng.choice(table.values.shape[1], 800, replace=False)
+    table.read(rng.choice(table.values.size, 3000, replace=False))  # some entries already there
+    table.explain(explained)
     got = score_points(points, rows, poses, table, depth_map, proj, 6.0, chunk=700)
-    want = _numpy_scores(points, rows, poses, table, depth_map, proj, 6.0)
+    want_table = _numpy_table(ev, 4)
+    want_table[:, explained] = np.minimum(want_table[:, explained], 0.0)
+    want = _numpy_scores(points, rows, poses, want_table, depth_map, proj, 6.0)
     assert np.array_equal(got.view(np.uint32), want.view(np.uint32))
-    assert (got != 0).mean() > 0.9  # the poses do read evidence
+    assert (got != np.round(got)).mean() > 0.8  # the poses read the region of interest
+    assert 0.05 < (table.done == 1).mean() < 0.9  # ... but not the whole table
+    assert not (table.done == 2).any()
 
 
 def _unique_rows_definition(shape, part, yaws):
@@ -120,8 +130,8 @@ def test_connection_candidates_equal_unique_rows():
     assert checked > 10
 
 
-def _numpy_levels(ev, color_code, levels):
-    """The ROI rows of `Evidence.score_maps` as first written: one numpy pass per operation."""
+def _numpy_levels(ev, color_code):
+    """The ROI rows of the evidence table as first written: one numpy pass per operation."""
     from legoeca.assemblers.evidence import LEVELS
     from legoeca.colors import rgb
 
@@ -137,37 +147,100 @@ def _numpy_levels(ev, color_code, levels):
     out = np.full((len(LEVELS), *sq.shape), -1.0, np.float32)
     m = np.empty_like(sq)
     for i, k in enumerate(LEVELS):
-        if i in levels:
-            np.multiply(dot, np.float32(2.0 * k), out=m)
-            np.subtract(sq, m, out=m)
-            m += np.float32(k * k * cc)
-            m *= inv
-            np.exp(m, out=m)
-            np.multiply(m, weight, out=out[i])
-            out[i] -= np.float32(1.0)
+        np.multiply(dot, np.float32(2.0 * k), out=m)
+        np.subtract(sq, m, out=m)
+        m += np.float32(k * k * cc)
+        m *= inv
+        np.exp(m, out=m)
+        np.multiply(m, weight, out=out[i])
+        out[i] -= np.float32(1.0)
     return out
 
 
-@pytest.mark.parametrize("levels", [None, [0], [3, 4, 9], [10, 2, 5, 6]])
-def test_score_maps_equal_the_numpy_passes_bit_for_bit(levels):
-    from legoeca.assemblers.evidence import LEVELS, Before, Evidence
-
-    rng = np.random.default_rng(11)
-    h, w = 90, 120
-    before = np.full((h, w, 3), 255, np.uint8)
-    before[30:70, 20:60] = (200, 40, 30)
-    image = before.copy()
-    image[10:50, 50:100] = (30, 90, 200)
-    image = np.clip(image + rng.normal(0, 25, image.shape), 0, 255).round().astype(np.uint8)
-    depth = np.where(before[..., 0] < 255, 500.0, 0.0).astype(np.float32)
-    ev = Evidence.build(image, Before.of(before, depth, (w, h)), 0.0, 40, 24, 8)
+def _numpy_table(ev, color_code):
+    """The whole padded (levels, (h + 2) * (w + 2)) table by the numpy passes, -1 outside the
+    region of interest."""
+    h, w = ev.changed.shape
     r0, r1, c0, c1 = ev.roi
-    assert r1 - r0 > 20 and c1 - c0 > 20
-    for color in (1, 4, 14, 71):
-        got = ev.score_maps(color, levels).reshape(len(LEVELS), h + 2, w + 2)
-        want = _numpy_levels(ev, color, set(range(len(LEVELS)) if levels is None else levels))
-        roi = got[:, 1:-1, 1:-1][:, r0:r1, c0:c1]
-        assert np.array_equal(roi.view(np.uint32), want.view(np.uint32))
-        outside = np.ones((len(LEVELS), h + 2, w + 2), bool)
-        outside[:, 1 + r0 : 1 + r1, 1 + c0 : 1 + c1] = False
-        assert (got[outside] == -1.0).all()
+    out = np.full((len(_numpy_levels(ev, color_code)), h + 2, w + 2), -1.0, np.float32)
+    out[:, 1 + r0 : 1 + r1, 1 + c0 : 1 + c1] = _numpy_levels(ev, color_code)
+    return out.reshape(len(out), -1)
+
+
+def _evidence(h=90, w=120, noise=25.0, seed=11):
+    """Evidence of a synthetic step: a red block before, a blue one added, Gaussian noise."""
+    from legoeca.assemblers.evidence import Before, Evidence
+
+    rng = np.random.default_rng(seed)
+    before = np.full((h, w, 3), 255, np.uint8)
+    before[h // 3 : 3 * h // 4, w // 6 : w // 2] = (200, 40, 30)
+    image = before.copy()
+    image[h // 9 : h // 2, 2 * w // 5 : 5 * w // 6] = (30, 90, 200)
+    image = np.clip(image + rng.normal(0, noise, image.shape), 0, 255).round().astype(np.uint8)
+    depth = np.where(before[..., 0] < 255, 500.0, 0.0).astype(np.float32)
+    return Evidence.build(image, Before.of(before, depth, (w, h)), 0.0, 40, 24, 8)
+
+
+def _bits(a):
+    return np.ascontiguousarray(a).view(np.uint32)
+
+
+@pytest.mark.parametrize("color", [1, 4, 14, 71])
+def test_full_table_equals_the_numpy_passes_bit_for_bit(color):
+    ev = _evidence()
+    r0, r1, c0, c1 = ev.roi
+    assert r1 - r0 > 20 and c1 - c0 > 20 and (r1 - r0, c1 - c0) != ev.changed.shape
+    got, want = ev.score_table(color).full(), _numpy_table(ev, color)
+    assert got.shape == want.shape and np.array_equal(_bits(got), _bits(want))
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_lazy_reads_equal_the_full_table_bit_for_bit(seed):
+    """Entries computed where they are read, in any order and batch, repeats and the border
+    included, equal the whole-table numpy passes; explained pixels are capped at 0 whether
+    their entries were computed before or after; `full` afterwards gives the same table."""
+    rng = np.random.default_rng(seed)
+    ev = _evidence(noise=(10.0, 60.0, 120.0)[seed], seed=seed)
+    color = (1, 4, 14)[seed]
+    want = _numpy_table(ev, color)
+    table = ev.score_table(color)
+    explained = np.zeros(want.shape[1], bool)
+    for _ in range(6):
+        index = rng.integers(0, want.size, (rng.integers(1, 50), rng.integers(1, 400)))
+        got = table.read(index)
+        assert np.array_equal(_bits(got), _bits(want.ravel()[index]))
+        hit = rng.choice(want.shape[1], 300, replace=False)
+        table.explain(hit)
+        explained[hit] = True
+        want[:, hit] = np.minimum(want[:, hit], 0.0)
+    assert 0 < (table.done == 1).mean() < 0.5 and explained.any()
+    assert np.array_equal(_bits(table.full()), _bits(want))
+    assert (table.done == 1).all()
+
+
+def test_a_reused_table_store_starts_clean():
+    """A slot's memory passed from one table to the next keeps nothing of the first table:
+    neither its entries nor its explained pixels."""
+    from legoeca.assemblers.table import TableStore
+
+    store, ev = TableStore(), _evidence()
+    first = ev.score_table(4, store, 0)
+    first.read(np.arange(0, first.values.size, 7))
+    first.explain(np.arange(0, first.values.shape[1], 3))
+    second = ev.score_table(1, store, 0)
+    assert second.values is first.values  # the memory is reused ...
+    assert np.array_equal(_bits(second.full()), _bits(_numpy_table(ev, 1)))  # ... not the data
+
+
+def test_squared_norms_equal_einsum_bit_for_bit():
+    from legoeca.assemblers.evidence import _squared_norms
+
+    rng = np.random.default_rng(4)
+    for scale in (1.0, 255.0, 3000.0):
+        a = (rng.random((70, 90, 3)) * scale).astype(np.float32)
+        b = (rng.random((70, 90, 3)) * scale).astype(np.float32)
+        d = a - b
+        assert np.array_equal(_bits(_squared_norms(a, b)), _bits(np.einsum("hwc,hwc->hw", d, d)))
+        s = a[5:60, 7:80]  # a region of interest: not contiguous
+        want = np.einsum("hwc,hwc->hw", s, s)
+        assert np.array_equal(_bits(_squared_norms(s, s[:0])), _bits(want))

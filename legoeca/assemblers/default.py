@@ -11,7 +11,6 @@ candidate exists the best-scoring pose is returned anyway.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -23,6 +22,7 @@ from .base import StepInput
 from .evidence import Before, Evidence, level_index
 from .lifting import connection_candidates, ground_candidates
 from .scoring import Footprint, footprint, pad, score_points
+from .table import ScoreTable, TableStore
 from .templates import HALF_UNITS_LDU, Projection, Template, render_template
 
 
@@ -47,8 +47,7 @@ class _Step:
     step: StepInput
     ev: Evidence
     proj: Projection
-    maps: dict[int, np.ndarray]  # LDraw colour -> evidence (levels, padded h * w) in -1..1
-    partial: frozenset[int]  # colours whose maps hold only the levels their parts' points read
+    maps: dict[int, ScoreTable]  # LDraw colour -> evidence (levels, padded h * w) in -1..1
     depth: np.ndarray  # (h + 2, w + 2) eye distance of the shape before, padded with 0
 
 
@@ -67,6 +66,7 @@ class DefaultAssembler:
         self._owns_renderer = False
         self._templates: dict[tuple, Template] = {}
         self._last_before: tuple | None = None
+        self._tables = TableStore()  # the score tables' memory, reused by each call
 
     # -- lifetime -------------------------------------------------------------------------------
     def close(self) -> None:
@@ -105,30 +105,15 @@ class DefaultAssembler:
             round(cfg.roi_margin * work_cam.width / 512),
         )
         colors = sorted({p.color for p in step.parts})
-        # on an empty shape the ground search reads every level; otherwise only the levels
-        # of the step's templates are read (the ground fallback completes a map if needed)
-        partial = frozenset(colors if len(step.shape) else ())
-        maps = {
-            c: ev.score_maps(c, self._levels(step, c) if c in partial else None) for c in colors
-        }
+        maps = {c: ev.score_table(c, self._tables, i) for i, c in enumerate(colors)}
         depth = pad(ev.depth, 0.0).reshape(ev.depth.shape[0] + 2, -1)
-        return _Step(step, ev, Projection.of(work_cam), maps, partial, depth)
-
-    def _levels(self, step: StepInput, color: int) -> list[int]:
-        """The evidence levels the templates of the step's parts of this colour read."""
-        used: set[int] = set()
-        for pid in {p.part_id for p in step.parts if p.color == color}:
-            part = step.shape.catalog[pid]
-            for yaw in part.distinct_yaws:
-                used.update(np.unique(self._template(part, yaw, step.camera)[1]).tolist())
-        return sorted(used)
+        return _Step(step, ev, Projection.of(work_cam), maps, depth)
 
     def _greedy(self, ctx: _Step) -> list[np.ndarray]:
         """Place parts one at a time, the best-scoring part type first; a placed part's pixels
         stop counting for later parts of its colour (its colour's table changes in place)."""
         parts = ctx.step.parts
         maps = ctx.maps
-        hits: dict[int, list[np.ndarray]] = {c: [] for c in maps}
         depth = ctx.depth.copy()
         shape = ctx.step.shape.copy()
         rows: list[np.ndarray | None] = [None] * len(parts)
@@ -137,7 +122,7 @@ class DefaultAssembler:
             groups = sorted({(parts[i].part_id, parts[i].color) for i in remaining})
             best = None
             for pid, col in groups:
-                cands = self._candidates(ctx, shape, pid, maps[col], depth, col, hits[col])
+                cands = self._candidates(ctx, shape, pid, maps[col], depth)
                 row, ok, score = self._first_valid(shape, pid, cands)
                 if best is None or (ok, score) > (best[1], best[2]):
                     best = (row, ok, score, pid, col)
@@ -145,9 +130,7 @@ class DefaultAssembler:
             i = next(j for j in remaining if (parts[j].part_id, parts[j].color) == (pid, col))
             rows[i] = row
             remaining.remove(i)
-            fp = self._footprint(ctx, pid, row, maps[col], depth)
-            later = any(parts[j].color == col for j in remaining)
-            hits[col].append(_explain(maps[col] if later else None, fp, depth))
+            _explain(maps[col], self._footprint(ctx, pid, row, maps[col], depth), depth)
             shape.add(Placement(pid, _pose(row), col), check=False)
         return [r for r in rows if r is not None]
 
@@ -190,7 +173,7 @@ class DefaultAssembler:
         return hit
 
     def _footprint(
-        self, ctx: _Step, part_id: str, row: np.ndarray, table: np.ndarray, depth: np.ndarray
+        self, ctx: _Step, part_id: str, row: np.ndarray, table: ScoreTable, depth: np.ndarray
     ) -> Footprint:
         t, levels = self._template(ctx.step.shape.catalog[part_id], int(row[3]), ctx.step.camera)
         return footprint(t.points, levels, row, table, depth, ctx.proj, self.config.depth_tol)
@@ -200,13 +183,11 @@ class DefaultAssembler:
         ctx: _Step,
         shape: Assembly,
         part_id: str,
-        evidence: np.ndarray,
+        evidence: ScoreTable,
         depth: np.ndarray,
-        color: int,
-        hits: Sequence[np.ndarray] = (),
     ) -> tuple[np.ndarray, np.ndarray]:
         """Candidate pose rows of one part on `shape`, best first, and their scores.
-        `evidence` is the map of the part's `color`, which placed parts' `hits` turned neutral."""
+        `evidence` is the table of the part's colour, as placed parts of it left it."""
         cfg = self.config
         part = shape.catalog[part_id]
         yaws = part.distinct_yaws
@@ -214,15 +195,10 @@ class DefaultAssembler:
             poses, votes = connection_candidates(shape, part, yaws)
         else:
             poses, votes = np.zeros((0, 4), np.int32), np.zeros(0, np.int64)
-        if not len(poses):
-            full = evidence
-            if color in ctx.partial:  # every level, as the hits left it
-                full = ctx.ev.score_maps(color)
-                for hit in hits:
-                    full[:, hit] = np.minimum(full[:, hit], 0.0)
+        if not len(poses):  # the ground search reads every level
             poses, votes = ground_candidates(
                 ctx.proj,
-                full.max(axis=0).reshape(ctx.depth.shape)[1:-1, 1:-1],
+                evidence.full().max(axis=0).reshape(ctx.depth.shape)[1:-1, 1:-1],
                 part,
                 yaws,
                 cfg.ground_radius,
@@ -257,14 +233,10 @@ def _pose(row: np.ndarray) -> Pose:
     return Pose.from_half(int(row[0]), int(row[1]), int(row[2]), int(row[3]))
 
 
-def _explain(own: np.ndarray | None, fp: Footprint, depth: np.ndarray) -> np.ndarray:
+def _explain(own: ScoreTable, fp: Footprint, depth: np.ndarray) -> None:
     """A placed part explains the pixels it covers that showed its colour: they turn neutral
-    in its colour's evidence (`own`, if given); its depth joins the working depth map.
-    Returns those pixels."""
-    hit = fp.pixels[fp.values > 0]
-    if own is not None:
-        own[:, hit] = np.minimum(own[:, hit], 0.0)
+    in its colour's evidence `own`; its depth joins the working depth map."""
+    own.explain(fp.pixels[fp.values > 0])
     d = depth.ravel()
     cur = d[fp.pixels]
     d[fp.pixels] = np.where((cur == 0) | (fp.depth < cur), fp.depth, cur)
-    return hit

@@ -8,7 +8,6 @@ already showed that colour (an old part of the same colour) is neutral.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numba
@@ -17,6 +16,7 @@ from PIL import Image
 
 from ..colors import rgb
 from .blur import gaussian_blur
+from .table import ScoreTable, TableStore, region_index
 
 # Brightness levels at which the evidence of a colour is tabulated (the manual shades a
 # part's colour by a factor in 0.5..1; templates say which factor each point gets).
@@ -103,6 +103,7 @@ class Evidence:
     tau_color: float
     roi: tuple[int, int, int, int]  # rows r0:r1, cols c0:c1 around the changed pixels
     _terms: tuple | None = field(default=None, repr=False, compare=False)
+    _local: np.ndarray | None = field(default=None, repr=False, compare=False)
 
     @classmethod
     def build(
@@ -129,15 +130,14 @@ class Evidence:
             img = gaussian_blur(img, blur)
             bef = before.blurred(blur)
         depth = before.depth
-        diff = img - bef
-        d2 = np.einsum("hwc,hwc->hw", diff, diff)
+        d2 = _squared_norms(img, bef)
         changed = 1.0 - np.exp(-d2 / np.float32(2.0 * tau_change * tau_change))
         return cls(
             img,
             bef,
             before.fg,
             depth,
-            changed.astype(np.float32),
+            changed,
             tau_color,
             _roi(changed > 0.5, roi_margin),
         )
@@ -150,72 +150,60 @@ class Evidence:
             ch = self.changed[r0:r1, c0:c1]
             weight = 2.0 * ch + (1.0 - ch) * self.before_fg[r0:r1, c0:c1]
             img = self.image[r0:r1, c0:c1]
-            self._terms = (img, np.einsum("hwc,hwc->hw", img, img), weight)
+            self._terms = (img, _squared_norms(img, img[:0]), weight)
         return self._terms
 
-    def score_maps(self, color_code: int, levels: Sequence[int] | None = None) -> np.ndarray:
-        """Evidence (len(LEVELS), (h + 2) * (w + 2)) in -1..1 that a new part of this LDraw
-        colour, shaded to each brightness level, shows at each pixel, padded by a border of
-        -1 (`scoring.pad`).
+    def _region_index(self) -> np.ndarray:
+        """`table.region_index` of this image and region: the same for every colour."""
+        if self._local is None:
+            self._local = region_index(self.changed.shape, self.roi)
+        return self._local
+
+    def score_table(
+        self, color_code: int, store: TableStore | None = None, slot: int = 0
+    ) -> ScoreTable:
+        """Evidence that a new part of this LDraw colour, shaded to each brightness level,
+        shows at each pixel: a (len(LEVELS), (h + 2) * (w + 2)) table in -1..1 padded by a
+        border of -1 (`scoring.pad`), computed where it is read (`table.ScoreTable`).
 
         +1: the pixel matches and changed; 0: it matches but is unchanged over an old part (an
         old part of the same colour may look the same); -1: no match, or unchanged background.
-        Only the region of interest around the change is evaluated; outside it is -1. Given
-        `levels`, only those rows are evaluated (the others are -1).
+        Only the region of interest around the change is evaluated; outside it is -1.
+        The table's memory is `slot` of `store` when given (`ScoreTable.empty`).
         """
         c = np.array(rgb(color_code), np.float32) * 255.0
-        h, w = self.changed.shape
-        padded = np.empty((len(LEVELS), h + 2, w + 2), np.float32)
-        r0, r1, c0, c1 = self.roi
-        if r1 <= r0 or c1 <= c0:
-            padded.fill(-1.0)
-            return padded.reshape(len(LEVELS), -1)
-        out = padded[:, 1:-1, 1:-1]
-        padded[:, :, 0], padded[:, :, -1], padded[:, 0], padded[:, -1] = -1.0, -1.0, -1.0, -1.0
-        out[:, :r0], out[:, r1:], out[:, r0:r1, :c0], out[:, r0:r1, c1:] = -1.0, -1.0, -1.0, -1.0
         img, sq, weight = self._roi_terms()
-        # |I - k c|^2 = |I|^2 - 2 k (I . c) + k^2 |c|^2
-        dot = img @ c
+        # |I - k c|^2 = |I|^2 - 2 k (I . c) + k^2 |c|^2; the product stays whole-region (BLAS
+        # gives a pixel other bits at another place in its blocks)
         cc = float(c @ c)
-        inv = np.float32(-1.0 / (2.0 * self.tau_color * self.tau_color))
-        todo = sorted(set(range(len(LEVELS)) if levels is None else levels))
-        for i in set(range(len(LEVELS))) - set(todo):
-            out[i, r0:r1, c0:c1] = -1.0
-        if todo:
-            # m = exp((|I|^2 - 2k I.c + k^2 |c|^2) inv), evidence = m weight - 1: the
-            # exponent and the product are compiled, the exp is numpy's own
-            k = LEVELS[todo]
-            two_k, kk_cc = (2.0 * k).astype(np.float32), (k * k * cc).astype(np.float32)
-            m = _exponents(sq, dot, two_k, kk_cc, inv)
-            np.exp(m, out=m)
-            _times_weight_minus_one(m, weight, out[:, r0:r1, c0:c1], np.array(todo, np.int64))
-        return padded.reshape(len(LEVELS), -1)
+        return ScoreTable.empty(
+            self.changed.shape,
+            self.roi,
+            self._region_index(),
+            store,
+            slot,
+            sq=sq,
+            dot=img @ c,
+            weight=weight,
+            two_k=(2.0 * LEVELS).astype(np.float32),
+            kk_cc=(LEVELS * LEVELS * cc).astype(np.float32),
+            inv=np.float32(-1.0 / (2.0 * self.tau_color * self.tau_color)),
+        )
 
 
 @numba.njit(cache=True, nogil=True)
-def _exponents(sq, dot, two_k, kk_cc, inv):  # pragma: no cover - compiled
-    """(L, h, w) float32: ((sq - dot 2k) + k^2 cc) inv for each level, rounded to float32
-    after each operation as the numpy expression is."""
-    h, w = sq.shape
-    out = np.empty((len(two_k), h, w), np.float32)
-    for i in range(len(two_k)):
-        a, b = two_k[i], kk_cc[i]
-        for y in range(h):
-            for x in range(w):
-                out[i, y, x] = ((sq[y, x] - dot[y, x] * a) + b) * inv
+def _squared_norms(a, b):  # pragma: no cover - compiled
+    """(h, w) float32 |a - b|^2 of (h, w, 3) float32 images (|a|^2 when `b` is empty), summed
+    over the channels left to right as `np.einsum("hwc,hwc->hw", d, d)` sums them."""
+    h, w, _ = a.shape
+    out = np.empty((h, w), np.float32)
+    for y in range(h):
+        for x in range(w):
+            d0, d1, d2 = a[y, x, 0], a[y, x, 1], a[y, x, 2]
+            if len(b):
+                d0, d1, d2 = d0 - b[y, x, 0], d1 - b[y, x, 1], d2 - b[y, x, 2]
+            out[y, x] = (d0 * d0 + d1 * d1) + d2 * d2
     return out
-
-
-@numba.njit(cache=True, nogil=True)
-def _times_weight_minus_one(m, weight, out, rows):  # pragma: no cover - compiled
-    """out[rows[i]] = m[i] weight - 1 (float32)."""
-    h, w = weight.shape
-    one = np.float32(1.0)
-    for i in range(len(rows)):
-        r = rows[i]
-        for y in range(h):
-            for x in range(w):
-                out[r, y, x] = m[i, y, x] * weight[y, x] - one
 
 
 def noise_sigma(

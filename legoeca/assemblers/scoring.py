@@ -1,7 +1,7 @@
 """Score candidate placements against evidence, all candidates of one yaw at once.
 
 Evidence is a flat table: for surface points, one row of pixels per brightness level
-(`Evidence.score_maps`), for line points the line map. A candidate's score is the sum of the
+(`Evidence.score_table`), computed where it is first read. A candidate's score is the sum of the
 evidence under its template's projected points, counting only points that the shape so far
 does not hide (depth test against the working depth map); points that fall outside the
 image count as contradicting evidence (-1).
@@ -18,6 +18,7 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
+from .table import ScoreTable
 from .templates import HALF_UNITS_LDU, Projection
 
 
@@ -76,7 +77,7 @@ def score_points(
     points: np.ndarray,
     rows: np.ndarray,
     poses: np.ndarray,
-    table: np.ndarray,
+    table: ScoreTable,
     depth_map: np.ndarray,
     proj: Projection,
     tol: float,
@@ -88,34 +89,44 @@ def score_points(
 
     The projection, look-up and depth test of every (pose, point) pair run in one compiled
     loop (`_visible_evidence`, the same float64 and float32 arithmetic as `_project` and
-    `_visible`); the sum per pose is numpy's own, so scores are the same to the bit."""
+    `_visible`), which leaves the pairs whose table entry is not computed yet for later; the
+    table computes those entries and they are read in. The sum per pose is numpy's own, so
+    scores are the same to the bit."""
     out = np.zeros(len(poses), np.float32)
     if not len(points):
         return out
     h, w = depth_map.shape[0] - 2, depth_map.shape[1] - 2
     uv = proj.pixels(points)
     point_depth = proj.depth(points)
-    offset = np.asarray(rows, np.int64) * table.shape[1]
-    flat_table, flat_depth = table.ravel(), depth_map.ravel()
+    offset = np.asarray(rows, np.int64) * table.values.shape[1]
+    flat_depth, values, done = depth_map.ravel(), table.values.ravel(), table.done.ravel()
     for s in range(0, len(poses), chunk):
         t = poses[s : s + chunk, :3].astype(np.float64) * HALF_UNITS_LDU
         shift = t @ proj.a.T
         pose_depth = t @ proj.a_depth
-        e = _visible_evidence(
-            uv, point_depth, shift, pose_depth, offset, flat_table, flat_depth, h, w, tol
+        e, later, entries, missing = _visible_evidence(
+            uv, point_depth, shift, pose_depth, offset, flat_depth, values, done, h, w, tol
         )
+        table.fill(missing)
+        e.ravel()[later] = values[entries]
         out[s : s + chunk] = e.sum(axis=1)
     return out
 
 
 @numba.njit(cache=True, nogil=True)
 def _visible_evidence(
-    uv, point_depth, shift, pose_depth, offset, table, depth_map, h, w, tol
+    uv, point_depth, shift, pose_depth, offset, depth_map, table, done, h, w, tol
 ):  # pragma: no cover - compiled
     """(C, N) float32: the evidence under point n at pose c where the point shows (in front of
-    or level with the shape so far, or on the border), else 0."""
+    or level with the shape so far, or on the border), else 0; where the table entry is not
+    computed yet, the pair's flat position and entry are listed instead (`later`, `entries`),
+    with the distinct such entries (`missing`, marked queued, 2, in `done`)."""
     n_poses, n_points = shift.shape[0], uv.shape[0]
     out = np.empty((n_poses, n_points), np.float32)
+    later = np.empty(n_poses * n_points, np.int64)
+    entries = np.empty(n_poses * n_points, np.int64)
+    missing = np.empty(n_poses * n_points, np.int64)
+    k = m = 0
     tol32 = np.float32(tol)
     for c in range(n_poses):
         su, sv = shift[c, 0], shift[c, 1]
@@ -126,17 +137,27 @@ def _visible_evidence(
             scene = depth_map[flat]
             depth = np.float32(point_depth[n] + pose_depth[c])
             if scene == 0 or depth <= scene + tol32:
-                out[c, n] = table[flat + offset[n]]
+                e = flat + offset[n]
+                if done[e] == 1:
+                    out[c, n] = table[e]
+                else:
+                    if done[e] == 0:
+                        done[e] = 2
+                        missing[m] = e
+                        m += 1
+                    later[k] = c * n_points + n
+                    entries[k] = e
+                    k += 1
             else:
                 out[c, n] = 0.0
-    return out
+    return out, later[:k], entries[:k], missing[:m]
 
 
 def footprint(
     points: np.ndarray,
     rows: np.ndarray,
     pose: np.ndarray,
-    table: np.ndarray,
+    table: ScoreTable,
     depth_map: np.ndarray,
     proj: Projection,
     tol: float,
@@ -145,5 +166,5 @@ def footprint(
     flat, depth, inside = _project(points, pose[None, :], proj, depth_map.shape, True)
     keep = inside[0] & _visible(flat, depth, depth_map, tol)[0]
     px = flat[0][keep]
-    values = table.ravel()[np.asarray(rows, np.int64)[keep] * table.shape[1] + px]
+    values = table.read(np.asarray(rows, np.int64)[keep] * table.values.shape[1] + px)
     return Footprint(px, depth[0][keep], values)

@@ -244,3 +244,65 @@ def test_squared_norms_equal_einsum_bit_for_bit():
         s = a[5:60, 7:80]  # a region of interest: not contiguous
         want = np.einsum("hwc,hwc->hw", s, s)
         assert np.array_equal(_bits(_squared_norms(s, s[:0])), _bits(want))
+
+
+def test_pixel_boxes_are_the_extremes_of_the_projected_pixels():
+    from legoeca.assemblers.scoring import _project, pixel_boxes
+    from legoeca.assemblers.templates import Projection
+    from legoeca.camera import Camera
+
+    rng = np.random.default_rng(8)
+    h, w = 60, 80
+    proj = Projection.of(Camera((0.0, 0.0, 0.0), 100.0, width=w, height=h, elevation=31.0))
+    points = rng.uniform(-40, 40, (200, 3))
+    poses = np.column_stack([rng.integers(-30, 30, (900, 3)), rng.integers(0, 4, 900)])
+    flat, _, _ = _project(points, poses.astype(np.int32), proj, (h + 2, w + 2))
+    rows, cols = flat // (w + 2), flat % (w + 2)
+    want = np.column_stack([rows.min(1), rows.max(1), cols.min(1), cols.max(1)])
+    got = pixel_boxes(points, poses.astype(np.int32), proj, (h + 2, w + 2))
+    assert np.array_equal(got, want)
+    assert (want[:, 0] == 0).any() and ((want[:, 0] > 0) & (want[:, 1] < h + 1)).any()
+
+
+def test_kept_scores_equal_fresh_scores_along_real_steps(monkeypatch):
+    """Scores kept from an earlier round of the greedy loop equal the scores computed afresh
+    for the same candidate on the shape, depth map and table as they are now."""
+    import legoeca.assemblers.default as default
+    from legoeca.assemblers import DefaultAssembler, StepInput, StepPart
+    from legoeca.assemblers.scoring import score_points
+    from legoeca.generate import noise_rng
+    from legoeca.manual import ManualConfig, generate_manual
+    from legoeca.noise import NoiseConfig, apply_noise
+    from legoeca.render import Renderer
+    from legoeca.scene import step_images
+
+    counts = {"kept": 0, "checked": 0}
+    plain = default.DefaultAssembler._candidates
+
+    def candidates(self, ctx, shape, pid, table, depth, kept=None, group=None):
+        old = kept.get(group) if kept is not None else None
+        poses, scores = plain(self, ctx, shape, pid, table, depth, kept, group)
+        if old is None:
+            return poses, scores
+        found, _ = old.lookup(poses)
+        part = shape.catalog[pid]
+        for yaw in part.distinct_yaws:
+            sel = found & (poses[:, 3] == yaw)
+            if sel.any():
+                t, levels = self._template(part, yaw, ctx.step.camera)
+                tol = self.config.depth_tol
+                fresh = score_points(t.points, levels, poses[sel], table, depth, ctx.proj, tol)
+                assert np.array_equal(fresh.view(np.uint32), scores[sel].view(np.uint32))
+                counts["checked"] += int(sel.sum())
+        counts["kept"] += 1
+        return poses, scores
+
+    monkeypatch.setattr(default.DefaultAssembler, "_candidates", candidates)
+    m = generate_manual(11, ManualConfig(min_steps=5, max_steps=6))
+    with Renderer(512, 512) as r:
+        a = DefaultAssembler(renderer=r)
+        for k, img in enumerate(step_images(m, r)):
+            listed = tuple(StepPart(p.part_id, p.color) for p in m.steps[k].parts)
+            image = apply_noise(img, noise_rng(11, k, 0), NoiseConfig())[0]
+            a.assemble(StepInput(image, m.shape_before(k), listed, m.camera))
+    assert counts["kept"] > 3 and counts["checked"] > 500

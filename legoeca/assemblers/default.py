@@ -20,8 +20,9 @@ from ..camera import Camera
 from ..parts import Part
 from .base import StepInput
 from .evidence import Before, Evidence, level_index
+from .kept import KeptScores, pixel_box
 from .lifting import connection_candidates, ground_candidates
-from .scoring import Footprint, footprint, pad, score_points
+from .scoring import Footprint, footprint, pad, pixel_boxes, score_points
 from .table import ScoreTable, TableStore
 from .templates import HALF_UNITS_LDU, Projection, Template, render_template
 
@@ -116,13 +117,14 @@ class DefaultAssembler:
         maps = ctx.maps
         depth = ctx.depth.copy()
         shape = ctx.step.shape.copy()
+        kept: dict[tuple[str, int], KeptScores] = {}  # scores from earlier rounds, per group
         rows: list[np.ndarray | None] = [None] * len(parts)
         remaining = list(range(len(parts)))
         while remaining:
             groups = sorted({(parts[i].part_id, parts[i].color) for i in remaining})
             best = None
             for pid, col in groups:
-                cands = self._candidates(ctx, shape, pid, maps[col], depth)
+                cands = self._candidates(ctx, shape, pid, maps[col], depth, kept, (pid, col))
                 row, ok, score = self._first_valid(shape, pid, cands)
                 if best is None or (ok, score) > (best[1], best[2]):
                     best = (row, ok, score, pid, col)
@@ -130,7 +132,12 @@ class DefaultAssembler:
             i = next(j for j in remaining if (parts[j].part_id, parts[j].color) == (pid, col))
             rows[i] = row
             remaining.remove(i)
-            _explain(maps[col], self._footprint(ctx, pid, row, maps[col], depth), depth)
+            fp = self._footprint(ctx, pid, row, maps[col], depth)
+            _explain(maps[col], fp, depth)
+            if len(fp.pixels):
+                box = pixel_box(fp.pixels, depth.shape[1])
+                for scores in kept.values():
+                    scores.touch(box)
             shape.add(Placement(pid, _pose(row), col), check=False)
         return [r for r in rows if r is not None]
 
@@ -185,9 +192,13 @@ class DefaultAssembler:
         part_id: str,
         evidence: ScoreTable,
         depth: np.ndarray,
+        kept: dict | None = None,
+        group: tuple[str, int] | None = None,
     ) -> tuple[np.ndarray, np.ndarray]:
         """Candidate pose rows of one part on `shape`, best first, and their scores.
-        `evidence` is the table of the part's colour, as placed parts of it left it."""
+        `evidence` is the table of the part's colour, as placed parts of it left it. Given
+        `kept`, the scores kept for `group` there are reused where still valid, and the new
+        scores replace them (`kept.KeptScores`)."""
         cfg = self.config
         part = shape.catalog[part_id]
         yaws = part.distinct_yaws
@@ -204,13 +215,21 @@ class DefaultAssembler:
                 cfg.ground_radius,
             )
         scores = np.zeros(len(poses), np.float32)
+        boxes = np.empty((len(poses), 4), np.int64)
+        old = kept.get(group) if kept is not None else None
+        found, at = old.lookup(poses) if old is not None else (np.zeros(len(poses), bool), None)
+        if found.any():
+            scores[found], boxes[found] = old.scores[at[found]], old.boxes[at[found]]
         for yaw in yaws:
-            sel = poses[:, 3] == yaw
+            sel = (poses[:, 3] == yaw) & ~found
             if sel.any():
                 t, levels = self._template(part, yaw, ctx.step.camera)
                 scores[sel] = score_points(
                     t.points, levels, poses[sel], evidence, depth, ctx.proj, cfg.depth_tol
                 )
+                boxes[sel] = pixel_boxes(t.points, poses[sel], ctx.proj, depth.shape)
+        if kept is not None:
+            kept[group] = KeptScores.of(poses, scores, boxes)
         key_depth = ctx.proj.depth(poses[:, :3] * HALF_UNITS_LDU + np.array(part.keypoint))
         # best score, then most votes, then nearer the eye, then the pose itself (determinism)
         order = np.lexsort(

@@ -153,6 +153,24 @@ def _visible_evidence(
     return out, later[:k], entries[:k], missing[:m]
 
 
+def pixel_boxes(
+    points: np.ndarray, poses: np.ndarray, proj: Projection, shape: tuple[int, int]
+) -> np.ndarray:
+    """(C, 4) int64: the padded rows lo..hi and columns lo..hi (inclusive) that the points read
+    at each pose, exactly as scoring projects them: the floor of a sum is monotone in each
+    term, so the extreme points give the extreme pixels. `shape` is the padded (h + 2, w + 2)."""
+    h, w = shape[0] - 2, shape[1] - 2
+    if not len(points):  # reads nothing: a box no pixel is in
+        return np.tile(np.array([0, -1, 0, -1], np.int64), (len(poses), 1))
+    uv = proj.pixels(points)
+    shift = (poses[:, :3].astype(np.float64) * HALF_UNITS_LDU) @ proj.a.T
+    out = np.empty((len(poses), 4), np.int64)
+    for k, (axis, top) in enumerate(((1, h), (1, h), (0, w), (0, w))):
+        end = uv[:, axis].min() if k % 2 == 0 else uv[:, axis].max()
+        out[:, k] = np.clip(np.floor(end + shift[:, axis]), -1, top) + 1
+    return out
+
+
 def footprint(
     points: np.ndarray,
     rows: np.ndarray,

@@ -192,7 +192,7 @@ class DefaultAssembler:
         part_id: str,
         evidence: ScoreTable,
         depth: np.ndarray,
-        kept: dict | None = None,
+        kept: dict[tuple[str, int], KeptScores] | None = None,
         group: tuple[str, int] | None = None,
     ) -> tuple[np.ndarray, np.ndarray]:
         """Candidate pose rows of one part on `shape`, best first, and their scores.

@@ -163,12 +163,11 @@ def pixel_boxes(
     if not len(points):  # reads nothing: a box no pixel is in
         return np.tile(np.array([0, -1, 0, -1], np.int64), (len(poses), 1))
     uv = proj.pixels(points)
+    lo, hi = uv.min(axis=0), uv.max(axis=0)
+    ends = np.array([lo[1], hi[1], lo[0], hi[0]])
     shift = (poses[:, :3].astype(np.float64) * HALF_UNITS_LDU) @ proj.a.T
-    out = np.empty((len(poses), 4), np.int64)
-    for k, (axis, top) in enumerate(((1, h), (1, h), (0, w), (0, w))):
-        end = uv[:, axis].min() if k % 2 == 0 else uv[:, axis].max()
-        out[:, k] = np.clip(np.floor(end + shift[:, axis]), -1, top) + 1
-    return out
+    box = np.floor(ends + shift[:, [1, 1, 0, 0]])
+    return (np.clip(box, -1, np.array([h, h, w, w])) + 1).astype(np.int64)
 
 
 def footprint(

@@ -2,15 +2,16 @@
 
 Generates N manuals of a preset (default `paper`: 9 noisy copies per step) twice on the same
 manuals, with the same workers: once as legoeca does now and once as the code before the render
-floor's rework (docs/SHARDS.md, "Speed"): each part crop cut from a full frame and resized
-(`full_frame_crop` below, reachable only here), and every frame drawn by pyrender's own forward
-pass instead of `legoeca.render.draw`'s (`old_code`). Then re-renders exactly
-the images the dataset holds (step images, erroneous renders, part crops) both ways: the render
-floor. Time is CPU seconds summed over the workers (each task's own process time, every thread
-of the renderer included), so the ratios hold on a shared machine. Reports the whole run and the
-floor old/new, their projection to the preset's manuals on 2 workers, the figure-3 mix of both
-runs, bytes per example, and how the new crops differ from the old ones (mean and max absolute
-pixel difference, mask IoU, the square's offset). `--out DIR` also writes `perf_generate.json`.
+floor's rework (docs/SHARDS.md, "The draw pass"): each part crop cut from a full frame and
+resized (`full_frame_crop` below, reachable only here), every frame drawn by pyrender's own
+forward pass instead of `legoeca.render.draw`'s, on a page filled afresh (`old_code`). Then
+re-renders exactly the images the dataset holds (step images, erroneous renders, part crops) both
+ways: the render floor. Time is CPU seconds summed over the workers (each task's own process
+time, every thread of the renderer included), so the ratios hold on a shared machine. Reports
+the whole run and the floor old/new, their projection to the preset's manuals on 2 workers, the
+figure-3 mix of both runs, bytes per example, and how the new crops differ from the old ones
+(mean and max absolute pixel difference, mask IoU, the square's offset).
+`--out DIR` also writes `perf_generate.json`.
 
     python perf/perf_generate.py --manuals 16 --workers 2 --out /tmp/pg
     python perf/perf_generate.py --manuals 1 --workers 1 --image-size 64 --steps 2   # seconds
@@ -95,21 +96,27 @@ def full_frame_crop(
     return out
 
 
+def full_page(renderer: Renderer, rgb: tuple[int, int, int]) -> np.ndarray:
+    """The old blank frame: `np.full`'s broadcast fill on every frame."""
+    return np.full((renderer.height, renderer.width, 3), rgb, np.uint8)
+
+
 @contextlib.contextmanager
 def old_code(old: bool) -> Iterator[None]:
     """While open (and `old`), this process renders as the code before: every
-    `Renderer.render_part` is the full-frame crop, and every `Renderer` made draws with
-    pyrender's own forward pass (`legoeca.render.draw` not installed)."""
+    `Renderer.render_part` is the full-frame crop, every blank frame is filled afresh, and every
+    `Renderer` made draws with pyrender's own forward pass (`legoeca.render.draw` not
+    installed)."""
     if not old:
         yield
         return
-    new_part, new_install = Renderer.render_part, draw.install
-    Renderer.render_part = full_frame_crop
+    saved = Renderer.render_part, Renderer._paper, draw.install
+    Renderer.render_part, Renderer._paper = full_frame_crop, full_page
     draw.install = lambda offscreen: None
     try:
         yield
     finally:
-        Renderer.render_part, draw.install = new_part, new_install
+        Renderer.render_part, Renderer._paper, draw.install = saved
 
 
 # ---------------------------------------------------------------- timed tasks (in the workers)

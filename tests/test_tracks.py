@@ -115,7 +115,14 @@ def test_unseen_manuals_come_from_their_own_generator_configuration():
     assert all(m.camera.elevation == UNSEEN_CONFIG.elevation for m in manuals)
     # no dataset default uses these values
     default = ManualConfig()
-    for key in ("parts_per_step", "elevation", "azimuth", "kind_weights", "mean_steps"):
+    for key in (
+        "parts_per_step",
+        "elevation",
+        "azimuth",
+        "kind_weights",
+        "mean_steps",
+        "max_steps",
+    ):
         assert getattr(UNSEEN_CONFIG, key) != getattr(default, key), key
     # the kinds rare in training are common here
     catalog = default_catalog()

@@ -78,21 +78,8 @@ class ScoreTable:
         return self.values.ravel()[index]
 
     def full(self) -> np.ndarray:
-        """The whole table (L, P), every entry computed: in whole-region passes, which give
-        the entries computed before the same values again."""
-        if self.done.all():
-            return self.values
-        r0, r1, c0, c1 = self.roi
-        levels = len(self.two_k)
-        pixels = self.values.reshape(levels, -1, self.width)
-        pixels.fill(-1.0)
-        if r1 > r0 and c1 > c0:
-            m = _exponents(self.sq, self.dot, self.two_k, self.kk_cc, self.inv)
-            np.exp(m, out=m)
-            _times_weight_minus_one(m, self.weight, pixels[:, 1 + r0 : 1 + r1, 1 + c0 : 1 + c1])
-        explained = np.flatnonzero(self.neutral)
-        self.values[:, explained] = np.minimum(self.values[:, explained], 0.0)
-        self.done.fill(1)
+        """The whole table (L, P), every entry computed (the ground fallback reads it all)."""
+        self.fill(_missing(np.arange(self.values.size, dtype=np.int64), self.done.ravel()))
         return self.values
 
     def explain(self, pixels: np.ndarray) -> None:
@@ -119,31 +106,6 @@ class TableStore:
             hit[1].fill(0)
             hit[2].fill(False)
         return hit
-
-
-@numba.njit(cache=True, nogil=True)
-def _exponents(sq, dot, two_k, kk_cc, inv):  # pragma: no cover - compiled
-    """(L, rh, rw) float32: ((sq - dot 2k) + k^2 cc) inv for each level, rounded to float32
-    after each operation (the arithmetic of `_exponents_at`)."""
-    h, w = sq.shape
-    out = np.empty((len(two_k), h, w), np.float32)
-    for i in range(len(two_k)):
-        a, b = two_k[i], kk_cc[i]
-        for y in range(h):
-            for x in range(w):
-                out[i, y, x] = ((sq[y, x] - dot[y, x] * a) + b) * inv
-    return out
-
-
-@numba.njit(cache=True, nogil=True)
-def _times_weight_minus_one(m, weight, out):  # pragma: no cover - compiled
-    """out = m weight - 1 (float32), each level."""
-    h, w = weight.shape
-    one = np.float32(1.0)
-    for i in range(m.shape[0]):
-        for y in range(h):
-            for x in range(w):
-                out[i, y, x] = m[i, y, x] * weight[y, x] - one
 
 
 @numba.njit(cache=True, nogil=True)

@@ -39,9 +39,9 @@ class Preset:
         )
 
 
-# rates from `legoeca generate --preset paper --manuals 16 --shard-size 4 --workers 2` on the
-# reference machine (docs/SHARDS.md, Presets: CPU seconds after the third round of speed-ups,
-# 21.6, times 0.87 for part crops drawn at their own size; bytes with those crops)
+# rates from `perf/perf_generate.py --manuals 16 --workers 2` (preset paper) on the reference
+# machine (docs/SHARDS.md, Presets and "The draw pass": CPU seconds per manual of the new code
+# with the renderer's own draw pass and the assembler's fourth round; bytes with schema-2 crops)
 PRESETS = {
     "paper": Preset(
         name="paper",
@@ -49,7 +49,7 @@ PRESETS = {
         noise="gaussian:sigma=100-180,copies=9",
         target_examples=120_000,
         examples_per_manual=84.3,
-        cpu_seconds_per_manual=18.9,
+        cpu_seconds_per_manual=12.4,
         bytes_per_example=26_500.0,
     ),
 }

@@ -21,13 +21,13 @@ from legoeca.seeds import BENCH_SEED_BASE, UNSEEN_SEED_BASE
 #: (docs/BENCHMARK.md, "Tracks"; calibrated there on development seeds). Every kind about
 #: equally likely, so the kinds that are rare in training (tile, round, jumper, corner: 23 % of
 #: the parts drawn) make 60 % of them; smaller steps, up to six parts (mean 2.2, against 3.14);
-#: much larger models, 66 steps on average and up to 78 (against 27, up to 45); the camera from
+#: much larger models, 60 steps on average and up to 70 (against 27, up to 45); the camera from
 #: the other front corner (azimuth 135, against 225) and lower (elevation 15, against 30).
 UNSEEN_CONFIG = ManualConfig(
     parts_per_step=(0.35, 0.35, 0.15, 0.08, 0.04, 0.03),
     elevation=15.0,
-    mean_steps=66.0,
-    max_steps=78,
+    mean_steps=60.0,
+    max_steps=70,
     azimuth=135.0,
     kind_weights=(
         ("brick", 0.14),

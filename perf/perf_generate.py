@@ -31,7 +31,6 @@ from pathlib import Path
 import h5py
 import numpy as np
 from joblib import Parallel, delayed
-from PIL import Image
 
 from legoeca.assembly import STATUSES, Placement
 from legoeca.generate import GenerateConfig, make_shard
@@ -39,7 +38,14 @@ from legoeca.manual import Manual, ManualConfig
 from legoeca.noise import NoiseConfig
 from legoeca.presets import get_preset
 from legoeca.render import draw
-from legoeca.render.renderer import CROP_MARGIN, Renderer, RenderItem, RenderResult
+from legoeca.render.renderer import (
+    CROP_MARGIN,
+    Renderer,
+    RenderItem,
+    RenderResult,
+    shrink_color,
+    shrink_nearest,
+)
 from legoeca.shards import shard_examples
 
 HOURS_WORKERS = 2  # the projection's workers (the preset's reference: 2 cores)
@@ -87,12 +93,9 @@ def full_frame_crop(
     box = mask_square(full.masks >= 0)
     out = RenderResult()
     if color:
-        square = Image.fromarray(_cut(full.color, box, 255))
-        out.color = np.asarray(square.resize((crop, crop), Image.Resampling.BILINEAR))
+        out.color = shrink_color(_cut(full.color, box, 255), crop)
     if masks:
-        square = _cut(full.masks, box, -1)
-        idx = ((np.arange(crop) + 0.5) * (square.shape[0] / crop)).astype(np.intp)
-        out.masks = square[idx][:, idx]
+        out.masks = shrink_nearest(_cut(full.masks, box, -1), crop)
     return out
 
 
@@ -185,8 +188,9 @@ def crop_differences(folder: Path, crop: int, backend: str | None, limit: int) -
                 new = r.render_part(item, cam, crop=crop, masks=True)
                 old = full_frame_crop(r, item, cam, crop, masks=True)
                 full = r.render([item], cam, color=False, masks=True, depth=False).masks >= 0
-                offsets.append(square_offset(r.crop_square(item, cam), mask_square(full)))
-                supersampled += r.crop_square(item, cam)[2] > crop
+                square = r.crop_square(item, cam)
+                offsets.append(square_offset(square, mask_square(full)))
+                supersampled += square[2] > crop
                 diffs.append(np.abs(new.color.astype(np.int16) - old.color).ravel())
                 a, b = new.masks >= 0, old.masks >= 0
                 ious.append((a & b).sum() / max((a | b).sum(), 1))

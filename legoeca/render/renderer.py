@@ -205,9 +205,9 @@ class Renderer:
         if size == crop:
             return drawn
         return RenderResult(
-            color=None if drawn.color is None else _shrink_color(drawn.color, crop),
-            depth=None if drawn.depth is None else _shrink_nearest(drawn.depth, crop),
-            masks=None if drawn.masks is None else _shrink_nearest(drawn.masks, crop),
+            color=None if drawn.color is None else shrink_color(drawn.color, crop),
+            depth=None if drawn.depth is None else shrink_nearest(drawn.depth, crop),
+            masks=None if drawn.masks is None else shrink_nearest(drawn.masks, crop),
         )
 
     def crop_square(self, item: RenderItem, camera: Camera) -> tuple[int, int, int]:
@@ -362,12 +362,12 @@ def _depth_range(
     return znear, max(float(d.max()) + pad, znear + 1.0)
 
 
-def _shrink_color(img: np.ndarray, size: int) -> np.ndarray:
+def shrink_color(img: np.ndarray, size: int) -> np.ndarray:
     """A square colour image resized (bilinear, antialiased) to `size` x `size`."""
     return np.asarray(Image.fromarray(img).resize((size, size), Image.Resampling.BILINEAR))
 
 
-def _shrink_nearest(img: np.ndarray, size: int) -> np.ndarray:
+def shrink_nearest(img: np.ndarray, size: int) -> np.ndarray:
     """A square image resized by nearest-neighbour sampling (for ids and depth)."""
     idx = ((np.arange(size) + 0.5) * (img.shape[0] / size)).astype(np.intp)
     return img[idx][:, idx]

@@ -11,7 +11,13 @@ from pathlib import Path
 
 import click
 
-from benchmark.config import DEFAULT_CPU_S, DEFAULT_MEMORY_GIB, DEFAULT_NOISE, DEFAULT_TRACK
+from benchmark.config import (
+    DEFAULT_CPU_S,
+    DEFAULT_MEMORY_GIB,
+    DEFAULT_NOISE,
+    DEFAULT_TRACK,
+    UNSEEN_NOISE,
+)
 from benchmark.errors import BenchError
 from legoeca.clitools import (
     MANUALS,
@@ -122,9 +128,10 @@ def list_cmd() -> None:
 )
 @click.option(
     "--noise",
-    default=DEFAULT_NOISE,
-    show_default=True,
-    help="Noise of the assembler's manual image (calibrated default), e.g. gaussian:sigma=10-80.",
+    default=None,
+    help="Noise of the assembler's manual image, e.g. gaussian:sigma=10-80 or "
+    "gaussian:sigma=0-90,per=manual.  [default: the track's calibrated noise; eca and style: "
+    f"{DEFAULT_NOISE}, unseen: {UNSEEN_NOISE}]",
 )
 @click.option(
     "--corrector-view",
@@ -205,7 +212,7 @@ def run(
     max_steps: int | None,
     assembler: str,
     track: str,
-    noise: str,
+    noise: str | None,
     corrector_view: str,
     out: Path | None,
     workers: int,
@@ -461,6 +468,8 @@ def write_run_outputs(
     per_manual["asm_cd"] = [by_id[m].cd["assembler"] for m in per_manual["manual"]]
     per_manual["cor_cd"] = [by_id[m].cd["corrected"] for m in per_manual["manual"]]
     per_manual["cpu_seconds"] = [by_id[m].cpu_seconds for m in per_manual["manual"]]
+    if any(r.noise_sigma is not None for r in results):  # one sigma per manual (or per run)
+        per_manual["noise_sigma"] = [by_id[m].noise_sigma for m in per_manual["manual"]]
     per_manual.to_csv(out / "per_manual.csv", index=False, float_format="%.6f")
     plot_confusion(
         confusion(df),

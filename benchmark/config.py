@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -10,10 +11,14 @@ from benchmark.errors import BenchError
 from legoeca.noise import NoiseConfig
 
 CORRECTOR_VIEWS = ("clean", "noisy")
-#: The benchmark's default noise, calibrated so that the assembler-alone row lands on the
-#: paper's MEPNet row (docs/BENCHMARK.md, "Calibration"; `perf/calibrate_noise.py`). It is
-#: lower than the dataset's default on purpose: the two answer different questions.
-DEFAULT_NOISE = "gaussian:sigma=45"
+#: The default noise of the `eca` and `style` tracks, calibrated so that the assembler-alone
+#: row lands on the paper's MEPNet row (docs/BENCHMARK.md, "Calibration";
+#: `perf/calibrate_noise.py`); each track declares its own (`benchmark.tracks.Track.noise`).
+#: It is lower than the dataset's default on purpose: the two answer different questions.
+DEFAULT_NOISE = "gaussian:sigma=0/250,per=manual"
+#: The `unseen` track's noise, calibrated with its generator configuration on the paper's
+#: Synthetic-LEGO row (docs/BENCHMARK.md, "Tracks").
+UNSEEN_NOISE = "gaussian:sigma=45"
 DEFAULT_TRACK = "eca"  # the test setting of a run (benchmark.tracks)
 ISOLATIONS = ("sandbox", "in-process")
 #: The sealed corrector's limits (docs/SEAL.md, "Limits"): its data memory (heap and private
@@ -33,7 +38,8 @@ class BenchConfig:
 
     corrector: str
     assembler: str = "default"
-    noise: str = DEFAULT_NOISE
+    #: the assembler's noise (``--noise``); None: the track's calibrated default
+    noise: str | None = None
     corrector_view: str = "clean"
     #: the test setting (:mod:`benchmark.tracks`): which manuals and how they are drawn
     track: str = DEFAULT_TRACK
@@ -62,8 +68,32 @@ class BenchConfig:
             raise BenchError(f"workers must be at least 1, got {self.workers}")
         from benchmark.tracks import get_track
 
-        get_track(self.track)  # a one-line error naming the known tracks
+        track = get_track(self.track)  # a one-line error naming the known tracks
+        if self.noise is None:
+            object.__setattr__(self, "noise", track.noise)
         NoiseConfig.parse(self.noise)  # fail early, in the main process, on a bad --noise
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
+
+
+def manual_noises(noise: str, run_seed: int, manual_seeds: Sequence[int]) -> list[NoiseConfig]:
+    """The noise of each of a run's manuals, in the order given (docs/BENCHMARK.md, "Protocol").
+
+    Sigma drawn per step: ``noise`` itself for every manual. ``per=manual``: one sigma per
+    manual, *stratified* over the run: each manual draws two uniforms from
+    :func:`legoeca.seeds.bench_sigma_rng`; the first ranks the manuals, and rank r of n takes
+    the quantile (r + second) / n of the sigma distribution. So every level (or every n-th of
+    the range) gets its share of the manuals to within one, not a binomial share, and the
+    draw depends on the set of manuals and the run seed, not on their order.
+    """
+    from legoeca.seeds import bench_sigma_rng
+
+    config = NoiseConfig.parse(noise)
+    if config.per == "step":
+        return [config] * len(manual_seeds)
+    draws = {s: bench_sigma_rng(run_seed, s).random(2) for s in manual_seeds}
+    ranked = sorted(set(manual_seeds), key=lambda s: (draws[s][0], s))
+    n = len(ranked)
+    fixed = {s: config.at_quantile((r + draws[s][1]) / n) for r, s in enumerate(ranked)}
+    return [fixed[s] for s in manual_seeds]

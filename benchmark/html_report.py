@@ -251,6 +251,7 @@ def confusion_table(run: Run, i: int) -> str:
 _MANUAL_COLUMNS = (
     ("steps", "steps", 1.0, 0),
     ("parts", "parts", 1.0, 0),
+    ("noise_sigma", "noise σ", 1.0, 0),
     ("asm_component_acc", "assembler comp. %", 100.0, 2),
     ("cor_component_acc", "corrected comp. %", 100.0, 2),
     ("asm_step_acc", "assembler step %", 100.0, 2),
@@ -264,7 +265,7 @@ _MANUAL_COLUMNS = (
 def manual_table(runs: list[Run]) -> str:
     """Per manual (per_manual.csv): one run's columns, or the assembler's and each run's
     corrected columns side by side; click a header to sort, a row to see its steps."""
-    shared = {"steps", "parts", "asm_component_acc", "asm_step_acc", "asm_cd"}
+    shared = {"steps", "parts", "noise_sigma", "asm_component_acc", "asm_step_acc", "asm_cd"}
     cols: list[tuple[int, str, str, float, int]] = []
     for i, run in enumerate(runs):
         for key, title, mult, digits in _MANUAL_COLUMNS:

@@ -12,7 +12,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from benchmark.config import BenchConfig
+from benchmark.config import BenchConfig, manual_noises
 from benchmark.correctors.base import Corrector
 from benchmark.errors import BenchError
 from benchmark.metrics import PER_PART_COLUMNS, score_setwise
@@ -20,6 +20,7 @@ from benchmark.registry import open_built_corrector
 from benchmark.setwise import ManualResult, run_manual
 from benchmark.sources import manual_id
 from legoeca.manual import Manual
+from legoeca.noise import NoiseConfig
 from legoeca.tools import open_tools
 
 RendererFactory = Callable[[int], Any]
@@ -64,26 +65,26 @@ def _process(
     assembler: Any,
     renderer_factory: RendererFactory | None,
     hidden_paths: Sequence[Path | str],
-) -> Iterator[Callable[[Manual], ManualResult]]:
-    """One process's tools and corrector, as a function that runs one manual."""
+) -> Iterator[Callable[[Manual, NoiseConfig], ManualResult]]:
+    """One process's tools and corrector, as a function that runs one manual at its noise."""
     spec = config.assembler if assembler is None else assembler
     with (
         open_tools(config.image_size, spec, renderer_factory=renderer_factory) as tools,
         open_corrector(config, hidden_paths, renderer_factory) as corrector,
     ):
-        yield lambda manual: run_manual(manual, config, tools, corrector)
+        yield lambda manual, noise: run_manual(manual, config, tools, corrector, noise)
 
 
 def _run_chunk(
-    manuals: list[Manual],
+    manuals: list[tuple[Manual, NoiseConfig]],
     config: BenchConfig,
     assembler: Any = None,
     renderer_factory: RendererFactory | None = None,
     hidden_paths: Sequence[Path | str] = (),
 ) -> list[ManualResult]:
-    """Run manuals in one process with one set of tools (a joblib task)."""
+    """Run (manual, noise) pairs in one process with one set of tools (a joblib task)."""
     with _process(config, assembler, renderer_factory, hidden_paths) as run:
-        return [run(m) for m in manuals]
+        return [run(m, noise) for m, noise in manuals]
 
 
 def _chunks(items: list, n_chunks: int) -> list[list]:
@@ -117,6 +118,8 @@ def run_benchmark(
     manuals = list(manuals)
     if not manuals:
         raise BenchError("no manuals to run")
+    noises = manual_noises(config.noise, config.seed, [m.seed for m in manuals])
+    work = list(zip(manuals, noises, strict=True))
     if renderer_factory is None:
         from legoeca.render.backend import select_backend
 
@@ -132,17 +135,17 @@ def run_benchmark(
     try:
         if config.workers == 1 and (executor is None or executor.kind == "local"):
             with _process(config, assembler, renderer_factory, hidden_paths) as run:
-                for m in manuals:
-                    results.append(run(m))
+                for m, noise in work:
+                    results.append(run(m, noise))
                     bar.update(1)
         else:  # chunks of manuals on local processes or a Dask cluster, joined in order
             from legoeca.errors import UserError
             from legoeca.executors import ExecutorConfig, open_executor
 
             with open_executor(executor or ExecutorConfig(workers=config.workers)) as pool:
-                chunks = _chunks(manuals, 4 * pool.workers)
+                chunks = _chunks(work, 4 * pool.workers)
                 tasks = [(c, config, assembler, renderer_factory, hidden_paths) for c in chunks]
-                names = [f"manuals {manual_id(c[0])}..{manual_id(c[-1])}" for c in chunks]
+                names = [f"manuals {manual_id(c[0][0])}..{manual_id(c[-1][0])}" for c in chunks]
                 done: dict[int, list[ManualResult]] = {}
                 for i, chunk_result in pool.map_unordered(
                     _run_chunk, tasks, names, (BenchError, UserError)

@@ -62,15 +62,19 @@ class ManualResult:
     cpu_seconds: float
     ground_truth_used: bool
     isolation: str  # how the corrector was isolated: its ``sandbox``, else "in-process"
+    noise_sigma: float | None  # the sigma of every step's noise; None when drawn per step
 
 
-def run_manual(manual: Manual, config: BenchConfig, tools: Tools, corrector: Any) -> ManualResult:
-    """Walk one manual's steps through every chain; return its rows and Chamfer distances."""
+def run_manual(
+    manual: Manual, config: BenchConfig, tools: Tools, corrector: Any, noise: NoiseConfig
+) -> ManualResult:
+    """Walk one manual's steps through every chain; return its rows and Chamfer distances.
+    ``noise`` is the manual's own (``benchmark.config.manual_noises``: under ``per=manual``
+    its sigma is fixed for every step)."""
     from legoeca.scene import step_images
 
     t0, c0 = time.perf_counter(), time.process_time()
     manual = with_image_size(manual, config.image_size)
-    noise = NoiseConfig.parse(config.noise)
     catalog, camera = tools.catalog, manual.camera
     hidden_id = opaque_manual_id()  # what the corrector calls this manual
     # one image at a time: when the corrected shape is the truth, the assembler's shape before
@@ -140,6 +144,7 @@ def run_manual(manual: Manual, config: BenchConfig, tools: Tools, corrector: Any
         time.process_time() - c0,
         uses_ground_truth(corrector),
         str(getattr(corrector, "sandbox", "in-process")),
+        noise.fixed_sigma,
     )
 
 

@@ -23,8 +23,10 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from benchmark.config import manual_noises
 from legoeca.assembly import Placement, Pose
 from legoeca.manual import Manual
+from legoeca.noise import NoiseConfig
 from legoeca.shards.writer import sha256_file
 
 STEPS_DIR = "steps"
@@ -144,11 +146,12 @@ def step_file(manual: str, step: int, kind: str) -> str:
 
 
 def step_frames(
-    manual: Manual, rows: pd.DataFrame, config: dict, renderer
+    manual: Manual, rows: pd.DataFrame, config: dict, renderer, noise: NoiseConfig
 ) -> Iterator[tuple[dict[str, np.ndarray], dict[str, list]]]:
     """Per step of one manual: the full-size manual image, noisy copy, assembler's and
     corrected renders, and the boxes of the step's parts on the manual, assembler and
-    corrected pictures (``rows``: the manual's per_part.csv rows; ``config``: results.json's).
+    corrected pictures (``rows``: the manual's per_part.csv rows; ``config``: results.json's;
+    ``noise``: the manual's, ``benchmark.config.manual_noises`` over the run's manuals).
 
     The renderer is sized like the run's images. Renders use ``reuse=True``, as the run does:
     a scene drawn twice (the assembler's shape equal to the truth, identity's corrected shape
@@ -156,12 +159,11 @@ def step_frames(
     """
     from benchmark.sources import with_image_size
     from benchmark.tracks import track_of
-    from legoeca.noise import NoiseConfig, apply_noise
+    from legoeca.noise import apply_noise
     from legoeca.scene import scene_items
     from legoeca.seeds import bench_noise_rng
 
     manual = with_image_size(manual, int(config["image_size"]))
-    noise = NoiseConfig.parse(str(config["noise"]))
     style = track_of(config).drawing()  # the manual image as the run drew it
     cam = manual.camera
     for k, step in enumerate(manual.steps):
@@ -187,7 +189,7 @@ def step_frames(
 
 
 def manual_step_pictures(
-    manual: Manual, rows: pd.DataFrame, config: dict, renderer, folder: Path
+    manual: Manual, rows: pd.DataFrame, config: dict, renderer, folder: Path, noise: NoiseConfig
 ) -> list[dict[str, list]]:
     """Write the thumbnails of every step of one manual into ``folder`` (``RUN/steps``) and
     return, per step, the boxes of its parts (:func:`step_frames`)."""
@@ -197,7 +199,7 @@ def manual_step_pictures(
     side = thumb_size(config["image_size"])
     (folder / mid).mkdir(parents=True, exist_ok=True)
     out = []
-    for k, (images, found) in enumerate(step_frames(manual, rows, config, renderer)):
+    for k, (images, found) in enumerate(step_frames(manual, rows, config, renderer, noise)):
         for kind, image in images.items():
             _save(_thumbnail(image, side), folder / step_file(mid, k, kind))
         out.append(found)
@@ -205,9 +207,9 @@ def manual_step_pictures(
 
 
 def _chunk_task(
-    manuals: list[Manual], df: pd.DataFrame, config: dict, folder: Path
+    manuals: list[tuple[Manual, NoiseConfig]], df: pd.DataFrame, config: dict, folder: Path
 ) -> dict[str, list]:
-    """Draw the step pictures of some manuals in one process (one renderer)."""
+    """Draw the step pictures of some (manual, noise) pairs in one process (one renderer)."""
     from benchmark.sources import manual_id
     from legoeca.render import Renderer
 
@@ -215,9 +217,9 @@ def _chunk_task(
     with Renderer(size, size) as renderer:
         return {
             manual_id(m): manual_step_pictures(
-                m, df[df["manual"] == manual_id(m)], config, renderer, folder
+                m, df[df["manual"] == manual_id(m)], config, renderer, folder, noise
             )
-            for m in manuals
+            for m, noise in manuals
         }
 
 
@@ -258,7 +260,9 @@ def write_step_pictures(
     shutil.rmtree(tmp, ignore_errors=True)
     tmp.mkdir(parents=True)
     wanted = set(df["manual"].astype(str))
-    todo = [m for m in manuals if manual_id(m) in wanted]
+    # each manual's noise as the run drew it: over all of the run's manuals (``manuals``)
+    noises = manual_noises(str(config["noise"]), int(config["seed"]), [m.seed for m in manuals])
+    todo = [(m, n) for m, n in zip(manuals, noises, strict=True) if manual_id(m) in wanted]
     found: dict[str, list] = {}
     bar = tqdm(total=len(todo), unit="manual", desc="step pictures", disable=not progress)
     try:
@@ -282,7 +286,11 @@ def write_step_pictures(
 
 
 def _run_chunks(
-    manuals: list[Manual], df: pd.DataFrame, config: dict, folder: Path, workers: int
+    manuals: list[tuple[Manual, NoiseConfig]],
+    df: pd.DataFrame,
+    config: dict,
+    folder: Path,
+    workers: int,
 ) -> Iterator[dict[str, list]]:
     """The boxes of each manual, a chunk at a time, drawn here or on ``workers`` processes."""
     if workers <= 1 or len(manuals) <= 1:
@@ -295,9 +303,9 @@ def _run_chunks(
     chunks = [manuals[i : i + size] for i in range(0, len(manuals), size)]
     with open_executor(ExecutorConfig(workers=workers)) as pool:
         tasks = [
-            (c, df[df["manual"].isin([str(m.seed) for m in c])], config, folder) for c in chunks
+            (c, df[df["manual"].isin([str(m.seed) for m, _ in c])], config, folder) for c in chunks
         ]
-        names = [f"step pictures of manuals {c[0].seed}..{c[-1].seed}" for c in chunks]
+        names = [f"step pictures of manuals {c[0][0].seed}..{c[-1][0].seed}" for c in chunks]
         for _, part in pool.map_unordered(_chunk_task, tasks, names):
             yield part
 

@@ -11,7 +11,7 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass, field
 
-from benchmark.config import DEFAULT_TRACK
+from benchmark.config import DEFAULT_NOISE, DEFAULT_TRACK, UNSEEN_NOISE
 from benchmark.errors import BenchError
 from legoeca.manual import Manual, ManualConfig
 from legoeca.render.styles import Style, get_style
@@ -55,6 +55,8 @@ class Track:
     style: str = "plain"
     #: whether the manuals of a dataset (``--data``) may be run on this track
     datasets: bool = True
+    #: the assembler's noise when ``--noise`` is not given, calibrated for this track
+    noise: str = DEFAULT_NOISE
 
     def drawing(self) -> Style:
         """The drawing style of the track's manual images."""
@@ -84,10 +86,11 @@ TRACKS = {
         Track(
             "unseen",
             "manuals of a generator configuration no dataset uses (the paper's Synthetic-LEGO "
-            "row): rare parts, bigger steps, another camera",
+            "row): rare parts, smaller steps, longer models, another camera",
             seed_base=UNSEEN_SEED_BASE,
             manual_config=UNSEEN_CONFIG,
             datasets=False,
+            noise=UNSEEN_NOISE,
         ),
         Track(
             "style",

@@ -121,6 +121,8 @@ def noise_text(noise: dict) -> str:
         parts.append(f"mean={_num(noise['mean'])}")
     lo, hi = noise["copies_min"], noise["copies_max"]
     parts.append(f"copies={lo}" if lo == hi else f"copies={lo}-{hi}")
+    if noise.get("per", "step") != "step":
+        parts.append(f"per={noise['per']}")
     return f"{noise['model']}:{','.join(parts)}"
 
 

@@ -35,7 +35,14 @@ from .executors import ExecutorConfig, open_executor
 from .labels import dedupe, match_and_label
 from .manual import ManualConfig, generate_manual
 from .noise import NoiseConfig, apply_noise
-from .seeds import DEFAULT_SPLITS, copies_rng, manual_seed, noise_rng, split_of
+from .seeds import (
+    DEFAULT_SPLITS,
+    copies_rng,
+    manual_seed,
+    manual_sigma_rng,
+    noise_rng,
+    split_of,
+)
 from .shards.manifest import Manifest, ShardEntry, legoeca_version, read_manifest
 from .shards.schema import (
     MANIFEST,
@@ -166,16 +173,17 @@ def generate_manual_records(
     # draws the shape before step k + 1 (the same scene), and answers without drawing it
     images = step_images(manual, renderer, cat)
     shape = Assembly(cat)
+    noise = config.noise.for_manual(manual_sigma_rng(seed))  # per=manual: one sigma
     steps = []
     for k, step in enumerate(manual.steps):
         with worker.timed("render"):
             image = next(images)
         truth = step.parts
         listed = listed_parts(truth)
-        n_copies = config.noise.sample_copies(copies_rng(seed, k))
+        n_copies = noise.sample_copies(copies_rng(seed, k))
         answers, noises = [], []
         for c in range(n_copies):
-            noisy, params = apply_noise(image, noise_rng(seed, k, c), config.noise)
+            noisy, params = apply_noise(image, noise_rng(seed, k, c), noise)
             with worker.timed("assemble"):
                 answers.append(assemble(worker, noisy, shape, listed, camera))
             noises.append(params)

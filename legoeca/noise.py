@@ -10,7 +10,10 @@ Two models:
   explicitly (floor modulo 256) because numpy's float-to-uint8 cast of negative values is
   platform dependent.
 
-Sigma and mean are in 0..255 intensity units. Each example records its parameters
+Sigma is drawn for each image (``per=step``, the default) or once for a whole manual
+(``per=manual``: every image of the manual shares that sigma, as the pages of one printed or
+scanned manual share its quality; `NoiseConfig.for_manual`). Sigma and mean are in 0..255
+intensity units. Each example records its parameters
 (`model`, `sigma`, `mean`). The default sigma distribution lives in `DEFAULT_SIGMA` below:
 change it there (or pass `--noise`) to tune the dataset's error mix.
 """
@@ -18,7 +21,7 @@ change it there (or pass `--noise`) to tune the dataset's error mix.
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 
 import numba
 import numpy as np
@@ -26,6 +29,7 @@ import numpy as np
 from .errors import UserError
 
 MODELS = ("gaussian", "scanet-uint8")
+PER = ("step", "manual")  # what one sigma draw covers: one image, or every image of a manual
 # The one place to tune the default noise: sigma drawn uniformly from this range (0..255 units).
 DEFAULT_SIGMA = (100.0, 180.0)  # docs/ASSEMBLER.md: the error mix this gives
 DEFAULT_MEAN = 0.0
@@ -38,7 +42,8 @@ class NoiseConfig:
     """How noisy copies of a manual image are made: model, sigma distribution, mean, copies.
 
     Sigma is uniform over [sigma_min, sigma_max], or, when `levels` is given, one of the
-    levels with equal probability. `copies_min..copies_max` noisy copies per step (inclusive).
+    levels with equal probability; drawn per image, or once per manual when `per` is
+    "manual". `copies_min..copies_max` noisy copies per step (inclusive).
     """
 
     model: str = "gaussian"
@@ -48,10 +53,13 @@ class NoiseConfig:
     mean: float = DEFAULT_MEAN
     copies_min: int = DEFAULT_COPIES[0]
     copies_max: int = DEFAULT_COPIES[1]
+    per: str = "step"
 
     def __post_init__(self) -> None:
         if self.model not in MODELS:
             raise UserError(f"noise model {self.model!r} is not one of {', '.join(MODELS)}")
+        if self.per not in PER:
+            raise UserError(f"noise per {self.per!r} is not one of {', '.join(PER)}")
         if not all(math.isfinite(v) for v in (self.sigma_min, self.sigma_max, self.mean)):
             raise UserError(
                 f"noise sigma {self.sigma_min}-{self.sigma_max} and mean {self.mean} must be finite"
@@ -73,10 +81,12 @@ class NoiseConfig:
 
     @classmethod
     def parse(cls, text: str) -> NoiseConfig:
-        """`MODEL[:key=value,...]`, keys `sigma` (A, A-B or A/B/C), `mean`, `copies` (A or A-B).
+        """`MODEL[:key=value,...]`, keys `sigma` (A, A-B or A/B/C), `mean`, `copies` (A or A-B),
+        `per` (step or manual).
 
         Examples: `gaussian`, `gaussian:sigma=10-80`, `gaussian:sigma=20/40/60,copies=3-5`,
-        `scanet-uint8:sigma=30`. A bad value raises UserError naming it.
+        `gaussian:sigma=0-90,per=manual`, `scanet-uint8:sigma=30`. A bad value raises
+        UserError naming it.
         """
         model, _, rest = text.strip().partition(":")
         if model not in MODELS:
@@ -97,9 +107,11 @@ class NoiseConfig:
                     kw["mean"] = float(value)
                 elif key == "copies":
                     kw["copies_min"], kw["copies_max"] = _range(value, int)
+                elif key == "per":
+                    kw["per"] = value
                 else:
                     raise UserError(
-                        f"--noise {text!r}: unknown key {key!r} (use sigma, mean, copies)"
+                        f"--noise {text!r}: unknown key {key!r} (use sigma, mean, copies, per)"
                     )
             except ValueError:
                 raise UserError(f"--noise {text!r}: bad value in {item!r}") from None
@@ -109,8 +121,12 @@ class NoiseConfig:
             raise UserError(f"--noise {text!r}: {exc}") from None
 
     def to_dict(self) -> dict:
+        """The fields as plain values; `per` only when it is not "step", so the configs of
+        datasets made before it existed keep their bytes (and their hashes)."""
         d = asdict(self)
         d["levels"] = None if self.levels is None else list(self.levels)
+        if self.per == "step":
+            del d["per"]
         return d
 
     @classmethod
@@ -125,6 +141,32 @@ class NoiseConfig:
         if self.levels is not None:
             return float(self.levels[int(rng.integers(len(self.levels)))])
         return float(rng.uniform(self.sigma_min, self.sigma_max))
+
+    @property
+    def fixed_sigma(self) -> float | None:
+        """The one sigma every image gets, or None when each image draws its own."""
+        one = self.levels is None and self.sigma_min == self.sigma_max
+        return self.sigma_min if one else None
+
+    def for_manual(self, rng: np.random.Generator) -> NoiseConfig:
+        """The noise of one generated manual's images: this config when sigma is drawn per
+        image; with `per=manual`, the config whose sigma is fixed at one draw from `rng` (the
+        manual's own stream, legoeca.seeds), which every image of the manual then shares."""
+        if self.per == "step":
+            return self
+        return self.fixed(self.sample_sigma(rng))
+
+    def at_quantile(self, q: float) -> NoiseConfig:
+        """The config fixed at the sigma of quantile `q` in [0, 1) of this distribution (the
+        benchmark's stratified per-manual draw, benchmark.config.manual_noises)."""
+        if self.levels is not None:
+            return self.fixed(self.levels[min(int(q * len(self.levels)), len(self.levels) - 1)])
+        return self.fixed(self.sigma_min + (self.sigma_max - self.sigma_min) * q)
+
+    def fixed(self, sigma: float) -> NoiseConfig:
+        """This config with its sigma fixed at `sigma`, drawn per image (the same pixels as
+        `--noise MODEL:sigma=SIGMA` with this mean and these copies)."""
+        return replace(self, sigma_min=sigma, sigma_max=sigma, levels=None, per="step")
 
     def sample_copies(self, rng: np.random.Generator) -> int:
         """How many noisy copies of one step image to make."""

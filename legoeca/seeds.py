@@ -36,6 +36,7 @@ class Purpose(IntEnum):
     SPLIT = 0x5B17  # the manual's train/val/test split
     NOISE = 0x9015E  # one noisy copy of a step image (generation)
     COPIES = 0xC0B1E5  # how many noisy copies a step gets (generation)
+    SIGMA = 0x516A  # the one noise sigma of a whole manual, under ``per=manual`` (generation)
 
 
 class BenchPurpose(IntEnum):
@@ -43,6 +44,7 @@ class BenchPurpose(IntEnum):
 
     NOISE = 1  # the assembler's noisy copy of the step image (both chains see it)
     CORRECTOR = 2  # the seed a corrector is given for the step (``StepView.seed``)
+    SIGMA = 3  # the one noise sigma of a manual under ``per=manual`` (no step: [S, seed, 3])
 
 
 def manual_seed(master_seed: int, index: int) -> int:
@@ -72,6 +74,11 @@ def noise_rng(seed: int, step: int, copy: int) -> np.random.Generator:
 def copies_rng(seed: int, step: int) -> np.random.Generator:
     """The generator that draws how many noisy copies step ``step`` of a manual gets."""
     return np.random.default_rng(np.random.SeedSequence([seed, step, int(Purpose.COPIES)]))
+
+
+def manual_sigma_rng(seed: int) -> np.random.Generator:
+    """The generator of a manual's one noise sigma when the noise is drawn ``per=manual``."""
+    return np.random.default_rng(np.random.SeedSequence([seed, int(Purpose.SIGMA)]))
 
 
 def bench_manual_seeds(n: int, run_seed: int, base: int = BENCH_SEED_BASE) -> list[int]:
@@ -104,6 +111,12 @@ def bench_step_seed(
 def bench_noise_rng(run_seed: int, manual_seed: int, step: int) -> np.random.Generator:
     """The generator of the assembler's noisy copy of a benchmark step image."""
     return np.random.default_rng(bench_step_seed(run_seed, manual_seed, step, BenchPurpose.NOISE))
+
+
+def bench_sigma_rng(run_seed: int, manual_seed: int) -> np.random.Generator:
+    """The generator of a benchmark manual's one noise sigma under ``per=manual``."""
+    seq = np.random.SeedSequence([run_seed, manual_seed, int(BenchPurpose.SIGMA)])
+    return np.random.default_rng(seq)
 
 
 def corrector_seed(run_seed: int, manual_seed: int, step: int) -> int:

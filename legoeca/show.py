@@ -9,7 +9,7 @@ import numpy as np
 
 from .errors import UserError
 from .noise import NoiseConfig, apply_noise
-from .seeds import noise_rng
+from .seeds import manual_sigma_rng, noise_rng
 from .shards import DatasetReader, Example, open_dataset
 
 STATUS_COLORS = {
@@ -34,6 +34,7 @@ def find_example(reader: DatasetReader, index: int) -> Example:
 def noisy_copy(ex: Example, noise: NoiseConfig) -> np.ndarray:
     """The noisy manual image the assembler saw for `ex`, redrawn from the same noise stream
     generation used (docs/SHARDS.md: the noise parameters reproduce the copy)."""
+    noise = noise.for_manual(manual_sigma_rng(ex.manual_seed))  # per=manual: one sigma
     image, params = apply_noise(
         ex.manual_image(), noise_rng(ex.manual_seed, ex.step, ex.copy), noise
     )

@@ -11,6 +11,10 @@ seed, then check the chosen sigma on another:
     python perf/calibrate_noise.py --sigmas 0,40,20-70,0/80 --manuals 12 --seed 101
     python perf/calibrate_noise.py --sigmas 60 --manuals 30 --seed 0
     python perf/calibrate_noise.py --sigmas 40 --manuals 16 --seed 101 --track unseen
+    python perf/calibrate_noise.py --sigmas 0/250,0-100 --per manual --manuals 150 --seed 2
+
+``--per manual`` draws one sigma per manual, stratified over the manuals (the benchmark's
+default, docs/BENCHMARK.md "Calibration", third round).
 
 ``--track`` measures another track's assembler row (docs/BENCHMARK.md, "Tracks").
 
@@ -37,13 +41,20 @@ PAPER_ROWS = {
 
 
 def assembler_row(
-    manuals: list, sigma: str, seed: int, workers: int, points: int, track: str = "eca"
+    manuals: list,
+    sigma: str,
+    seed: int,
+    workers: int,
+    points: int,
+    track: str = "eca",
+    per: str = "step",
 ) -> dict:
-    """The assembler-alone metrics of one noise sigma (`--noise`'s sigma text) on these manuals."""
+    """The assembler-alone metrics of one noise sigma (`--noise`'s sigma text, drawn per step or
+    once per manual) on these manuals."""
     config = BenchConfig(
         corrector="identity",
         track=track,
-        noise=f"gaussian:sigma={sigma}",
+        noise=f"gaussian:sigma={sigma},per={per}",
         seed=seed,
         workers=workers,
         points_per_part=points,
@@ -71,12 +82,18 @@ def main() -> None:
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--points", type=int, default=16, help="CD points per part (unused)")
     parser.add_argument("--track", default="eca", help="benchmark track (benchmark.tracks)")
+    parser.add_argument(
+        "--per", default="step", choices=("step", "manual"), help="one sigma per step or manual"
+    )
     parser.add_argument("--json", default=None, help="also write the curve to this file")
     args = parser.parse_args()
     track = get_track(args.track)
     manuals = track.generated(args.manuals, args.seed, track.generator_config(None, None))
     steps = sum(len(m.steps) for m in manuals)
-    print(f"{len(manuals)} manuals ({steps} steps), run seed {args.seed}, track {track.name}")
+    print(
+        f"{len(manuals)} manuals ({steps} steps), run seed {args.seed}, track {track.name}, "
+        f"one sigma per {args.per}"
+    )
     print(f"{'sigma':>9} {'component':>10} {'step':>8} {'MTC':>8} {'parts':>6} {'s':>6}")
     paper = PAPER_ROWS.get(track.name, PAPER_ROWS["eca"])
     print(
@@ -85,7 +102,9 @@ def main() -> None:
     )
     curve = []
     for sigma in (s.strip() for s in args.sigmas.split(",")):
-        row = assembler_row(manuals, sigma, args.seed, args.workers, args.points, track.name)
+        row = assembler_row(
+            manuals, sigma, args.seed, args.workers, args.points, track.name, args.per
+        )
         curve.append(row)
         print(
             f"{sigma:>9} {100 * row['component']:9.2f}% {100 * row['step']:7.2f}% "

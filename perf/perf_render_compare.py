@@ -22,7 +22,7 @@ import time
 import types
 from pathlib import Path
 
-from benchmark.config import BenchConfig
+from benchmark.config import BenchConfig, manual_noises
 from benchmark.correctors.base import CorrectorEnv, StepView
 from benchmark.correctors.render_compare import RenderCompareCorrector
 from benchmark.setwise import run_manual
@@ -52,8 +52,9 @@ def record(manuals: list, config: BenchConfig, tools) -> list[tuple[object, Step
     env = CorrectorEnv(tools.renderer, tools.catalog, config.image_size)
     rec = Recorder(RenderCompareCorrector(env))
     out = []
-    for manual in manuals:
-        run_manual(manual, config, tools, rec)
+    noises = manual_noises(config.noise, config.seed, [m.seed for m in manuals])
+    for manual, noise in zip(manuals, noises, strict=True):
+        run_manual(manual, config, tools, rec, noise)
         out += [(manual, v, d) for v, d in rec.seen]
         rec.seen = []
     return out

@@ -13,6 +13,7 @@ import pytest
 
 from benchmark.cli import main as bench_main
 from benchmark.config import BenchConfig
+from benchmark.tracks import TRACKS
 from legoeca.cli import main as legoeca_main
 from legoeca.generate import GenerateConfig
 from legoeca.noise import DEFAULT_COPIES, DEFAULT_SIGMA, NoiseConfig
@@ -24,13 +25,14 @@ NOISE = re.compile(
     r"Default noise \((?P<scope>\w+)\): (?P<model>[\w-]+), sigma "
     rf"(?:uniform in (?P<lo>{NUMBER})\s*[–-]\s*(?P<hi>{NUMBER})|one of (?P<levels>[\d./]+)"
     rf"|fixed at (?P<fixed>{NUMBER}))"
-    rf"(?:, mean (?P<mean>{NUMBER}))? grey levels"
+    rf"(?:, mean (?P<mean>{NUMBER}))? grey levels(?P<manual>, drawn once per manual)?"
 )
 COPIES = re.compile(r"Default copies \((?P<scope>\w+)\): (?P<lo>\d+)\s*[–-]\s*(?P<hi>\d+) noisy")
 # Where each documented default must appear at least once.
 REQUIRED = {
     ("noise", "dataset"): {"README.md", "ASSEMBLER.md"},
     ("noise", "benchmark"): {"BENCHMARK.md"},
+    ("noise", "unseen"): {"BENCHMARK.md"},
     ("copies", "dataset"): {"README.md"},
 }
 
@@ -41,12 +43,15 @@ def _option_default(group: click.Group, command: str, name: str):
 
 
 def code_noise() -> dict[str, NoiseConfig]:
-    """The default noise of each scope, as the code has it (CLI option and config agree)."""
+    """The default noise of each scope, as the code has it (CLI option and config agree; the
+    benchmark's is its track's: `benchmark` for eca and style, `unseen` for unseen)."""
     dataset = NoiseConfig.parse(_option_default(legoeca_main, "generate", "noise_text"))
     assert dataset == GenerateConfig().noise, "legoeca generate --noise default != GenerateConfig"
-    bench = NoiseConfig.parse(_option_default(bench_main, "run", "noise"))
-    assert bench == _as_noise(_field_default(BenchConfig, "noise")), "--noise != BenchConfig's"
-    return {"dataset": dataset, "benchmark": bench}
+    assert _option_default(bench_main, "run", "noise") is None, "--noise default: the track's"
+    assert _field_default(BenchConfig, "noise") is None, "BenchConfig.noise default: the track's"
+    track_noise = {t: _as_noise(BenchConfig("identity", track=t).noise) for t in TRACKS}
+    assert track_noise["style"] == track_noise["eca"], "style draws eca's manuals at eca's noise"
+    return {"dataset": dataset, "benchmark": track_noise["eca"], "unseen": track_noise["unseen"]}
 
 
 def _field_default(cls, name: str):
@@ -58,17 +63,17 @@ def _as_noise(value) -> NoiseConfig:
     return value if isinstance(value, NoiseConfig) else NoiseConfig.parse(value)
 
 
-def _summary(model, lo, hi, levels, mean) -> tuple:
-    """A noise distribution as comparable numbers: (model, uniform range or levels, mean)."""
+def _summary(model, lo, hi, levels, mean, per="step") -> tuple:
+    """A noise distribution as comparable numbers: (model, uniform range or levels, mean, per)."""
     shape = ("levels", *map(float, levels)) if levels else ("uniform", float(lo), float(hi))
-    return (model, shape, float(mean))
+    return (model, shape, float(mean), per)
 
 
 def _marked_noise(m: re.Match) -> tuple:
     """The noise distribution a matched marker line states."""
     levels = m["levels"].split("/") if m["levels"] else None
     lo, hi = (m["fixed"], m["fixed"]) if m["fixed"] else (m["lo"], m["hi"])
-    return _summary(m["model"], lo, hi, levels, m["mean"] or 0)
+    return _summary(m["model"], lo, hi, levels, m["mean"] or 0, "manual" if m["manual"] else "step")
 
 
 def documented() -> list[tuple[str, str, str, tuple]]:
@@ -93,7 +98,7 @@ def test_every_documented_default_is_the_codes():
     noise = code_noise()
     expected = {
         **{
-            ("noise", scope): _summary(c.model, c.sigma_min, c.sigma_max, c.levels, c.mean)
+            ("noise", scope): _summary(c.model, c.sigma_min, c.sigma_max, c.levels, c.mean, c.per)
             for scope, c in noise.items()
         },
         ("copies", "dataset"): (noise["dataset"].copies_min, noise["dataset"].copies_max),
@@ -114,19 +119,24 @@ def test_every_documented_default_is_the_codes():
     [
         (
             "Default noise (dataset): gaussian, sigma uniform in 10-80 grey levels",
-            ("gaussian", ("uniform", 10.0, 80.0), 0.0),
+            ("gaussian", ("uniform", 10.0, 80.0), 0.0, "step"),
         ),
         (
             "Default noise (benchmark): scanet-uint8, sigma one of 20/40 grey levels",
-            ("scanet-uint8", ("levels", 20.0, 40.0), 0.0),
+            ("scanet-uint8", ("levels", 20.0, 40.0), 0.0, "step"),
         ),
         (
             "Default noise (benchmark): gaussian, sigma fixed at 25 grey levels",
-            ("gaussian", ("uniform", 25.0, 25.0), 0.0),
+            ("gaussian", ("uniform", 25.0, 25.0), 0.0, "step"),
         ),
         (
             "Default noise (dataset): gaussian, sigma uniform in 1.5–2, mean -3 grey levels",
-            ("gaussian", ("uniform", 1.5, 2.0), -3.0),
+            ("gaussian", ("uniform", 1.5, 2.0), -3.0, "step"),
+        ),
+        (
+            "Default noise (benchmark): gaussian, sigma uniform in 0–90 grey levels, drawn once "
+            "per manual",
+            ("gaussian", ("uniform", 0.0, 90.0), 0.0, "manual"),
         ),
     ],
 )

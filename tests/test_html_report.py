@@ -16,11 +16,11 @@ from click.testing import CliRunner
 
 from benchmark.browser import find_chromium, load_page
 from benchmark.cli import main
-from benchmark.config import BenchConfig
+from benchmark.config import BenchConfig, manual_noises
 from benchmark.html_report import REPORT
 from benchmark.metrics import confusion, read_per_part
 from benchmark.runner import run_benchmark, run_metrics
-from benchmark.sources import generated_manuals
+from benchmark.sources import generated_manuals, manual_id
 from benchmark.steps import INDEX, STEPS_DIR, step_file, step_frames
 from legoeca.manual import ManualConfig
 from legoeca.render import Renderer
@@ -136,27 +136,35 @@ class Recorder:
         return [("correct", p.pose) for p in view.parts]
 
 
-@pytest.mark.parametrize("track", ["eca", "style"])
-def test_step_pictures_are_the_images_of_the_run(track):
+@pytest.mark.parametrize(
+    "track, noise", [("eca", None), ("style", None), ("eca", "gaussian:sigma=0-200,per=manual")]
+)
+def test_step_pictures_are_the_images_of_the_run(track, noise):
     """The noisy copy and the assembler's render the report draws are, pixel for pixel, what
     the run gave the assembler and the corrector (on the style track too: its manual image is
-    drawn in the track's style)."""
+    drawn in the track's style; and with one sigma per manual, drawn over the run's manuals)."""
     Recorder.seen.clear()
     config = BenchConfig(
         corrector=f"{__name__}:Recorder",
         corrector_view="noisy",
         track=track,
+        noise=noise,
         image_size=128,
         points_per_part=5,
         seed=3,
         isolation="in-process",
     )
-    manuals = generated_manuals(1, 3, ManualConfig(min_steps=3, max_steps=3))
+    manuals = generated_manuals(2, 3, ManualConfig(min_steps=3, max_steps=3))
     df, _ = run_metrics(run_benchmark(manuals, config, progress=False))
     cfg = config.to_dict()
+    noises = manual_noises(cfg["noise"], 3, [m.seed for m in manuals])
     with Renderer(128, 128) as renderer:
-        frames = list(step_frames(manuals[0], df, cfg, renderer))
-    assert len(frames) == len(Recorder.seen) == 3
+        frames = [
+            f
+            for m, n in zip(manuals, noises, strict=True)
+            for f in step_frames(m, df[df["manual"] == manual_id(m)], cfg, renderer, n)
+        ]
+    assert len(frames) == len(Recorder.seen) == 6
     for (images, _), (k, noisy, shown) in zip(frames, Recorder.seen, strict=True):
         assert np.array_equal(images["noisy"], noisy), k
         assert np.array_equal(images["asm"], shown), k

@@ -65,6 +65,8 @@ def test_levels_and_copies():
             "scanet-uint8:sigma=5-9,mean=-2,copies=4",
             NoiseConfig("scanet-uint8", 5, 9, mean=-2, copies_min=4, copies_max=4),
         ),
+        ("gaussian:sigma=0-90,per=manual", NoiseConfig(sigma_min=0, sigma_max=90, per="manual")),
+        ("gaussian:sigma=30,per=step", NoiseConfig(sigma_min=30, sigma_max=30)),
     ],
 )
 def test_parse(text, expect):
@@ -82,6 +84,7 @@ def test_parse(text, expect):
         "gaussian:bogus=1",
         "gaussian:copies=0",
         "gaussian:sigma=-5",
+        "gaussian:per=page",
     ],
 )
 def test_parse_rejects_bad_text_naming_it(text):
@@ -110,3 +113,41 @@ def test_gaussian_equals_its_numpy_definition_bit_for_bit(sigma, mean):
     noise = z * np.float32(sigma) + np.float32(mean)
     want = np.clip(np.rint(img.astype(np.float32) + noise), 0, 255).astype(np.uint8)
     assert got.dtype == np.uint8 and np.array_equal(got, want)
+
+
+def test_per_step_configs_keep_their_dict_and_per_manual_records_it():
+    """Configs of datasets made before `per` existed keep their bytes (and config hashes)."""
+    assert "per" not in NoiseConfig(sigma_min=3, sigma_max=9).to_dict()
+    d = NoiseConfig.parse("gaussian:sigma=0-90,per=manual").to_dict()
+    assert d["per"] == "manual"
+    assert NoiseConfig.from_dict(d).per == "manual"
+
+
+def test_for_manual_fixes_one_draw_and_leaves_per_step_noise_alone():
+    step = NoiseConfig(sigma_min=0, sigma_max=90)
+    assert step.for_manual(np.random.default_rng(0)) is step
+    manual = NoiseConfig(sigma_min=0, sigma_max=90, per="manual", copies_min=2, copies_max=4)
+    fixed = manual.for_manual(np.random.default_rng(5))
+    s = manual.sample_sigma(np.random.default_rng(5))
+    assert fixed == NoiseConfig(sigma_min=s, sigma_max=s, copies_min=2, copies_max=4)
+    # every image of the manual then gets that sigma, and the same pixels as a fixed config
+    for k in range(3):
+        img, params = apply_noise(gray(), np.random.default_rng(k), fixed)
+        assert params["sigma"] == s
+        plain, _ = apply_noise(
+            gray(), np.random.default_rng(k), NoiseConfig(sigma_min=s, sigma_max=s)
+        )
+        assert np.array_equal(img, plain)
+    levels = NoiseConfig.parse("gaussian:sigma=10/70,per=manual")
+    draws = {levels.for_manual(np.random.default_rng(i)).sigma_min for i in range(40)}
+    assert draws == {10.0, 70.0}
+
+
+@pytest.mark.parametrize(
+    "text", ["gaussian:sigma=0/250,copies=2,per=manual", "gaussian:sigma=5-9,mean=-2,copies=3-5"]
+)
+def test_the_card_writes_a_noise_text_that_reads_back(text):
+    from legoeca.card import noise_text
+
+    config = NoiseConfig.parse(text)
+    assert NoiseConfig.parse(noise_text(config.to_dict())) == config

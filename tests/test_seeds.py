@@ -34,6 +34,7 @@ def test_generation_streams_are_pinned():
     assert seeds.noise_rng(2**60, 0, 0).random() == 0.5271012338470905
     assert seeds.copies_rng(123, 4).random() == 0.4470445162670591
     assert seeds.manual_layout_rng(99).random() == 0.46856583672118735
+    assert seeds.manual_sigma_rng(123).random() == 0.004206778883122597
 
 
 def test_benchmark_streams_are_pinned():
@@ -41,6 +42,7 @@ def test_benchmark_streams_are_pinned():
     assert seeds.bench_manual_seeds(2, 3) == [1099561959427, 1099561959432]
     assert seeds.bench_noise_rng(1, 2**40 + 5, 3).random() == 0.5017210229894233
     assert seeds.corrector_seed(1, 2**40 + 5, 3) == 1695595739
+    assert seeds.bench_sigma_rng(1, 2**40 + 5).random() == 0.6671569832839833
     assert seeds.cd_sampling_seed(7) == 7
 
 

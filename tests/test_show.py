@@ -106,3 +106,28 @@ def test_show_draws_the_clean_image_the_noisy_copy_and_the_result(dataset, tmp_p
     assert result.exit_code == 0, result.output
     picture = np.asarray(Image.open(png).convert("RGB"))
     assert picture.shape[1] > picture.shape[0] > 300
+
+
+def test_per_manual_noise_gives_each_manual_one_sigma_and_show_redraws_it(tmp_path, monkeypatch):
+    (tmp_path / "seen").mkdir()
+    monkeypatch.setenv(SEEN, str(tmp_path / "seen"))
+    noise = NoiseConfig(sigma_min=5, sigma_max=150, copies_min=2, copies_max=2, per="manual")
+    config = GenerateConfig(
+        manuals=3,
+        seed=8,
+        shard_size=1,
+        assembler=f"{RecordingAssembler.__module__}:RecordingAssembler",
+        noise=noise,
+        manual=ManualConfig(min_steps=2, max_steps=2, image_size=64),
+        part_crop=16,
+    )
+    run_generate(config, tmp_path / "data", progress=False, log=lambda m: None)
+    seen = {p.name for p in (tmp_path / "seen").iterdir()}
+    reader = open_dataset(tmp_path / "data")
+    assert NoiseConfig.from_dict(reader.manifest.config["noise"]) == noise
+    sigmas: dict[int, set[float]] = {}
+    for ex in reader.examples():
+        sigmas.setdefault(ex.manual_index, set()).add(ex.noise["sigma"])
+        assert _digest(noisy_copy(ex, noise)) in seen  # the very image the assembler saw
+    assert all(len(s) == 1 for s in sigmas.values()), sigmas  # one sigma per manual
+    assert len({s.pop() for s in sigmas.values()}) == len(sigmas)  # drawn per manual

@@ -7,17 +7,19 @@ import hashlib
 import json
 
 import numpy as np
+import pandas as pd
 import pytest
 from click.testing import CliRunner
 from test_bench_cli import TINY_RUN
 
 from benchmark.cli import main
-from benchmark.config import BenchConfig
+from benchmark.config import DEFAULT_NOISE, UNSEEN_NOISE, BenchConfig, manual_noises
 from benchmark.errors import BenchError
 from benchmark.html_report import run_manuals
 from benchmark.runner import results_table, run_benchmark
 from benchmark.tracks import TRACKS, UNSEEN_CONFIG, get_track
 from legoeca.manual import KIND_WEIGHTS, Manual, ManualConfig, generate_manual
+from legoeca.noise import NoiseConfig
 from legoeca.parts import default_catalog
 from legoeca.render.styles import get_style
 
@@ -168,3 +170,72 @@ def test_tracks_are_declared():
     assert set(TRACKS) == {"eca", "unseen", "style"}
     assert get_track("eca").style == "plain" and get_track("style").style == "booklet"
     assert get_track("style").manual_config == get_track("eca").manual_config
+
+
+def test_each_track_runs_at_its_own_calibrated_noise_unless_told():
+    assert BenchConfig("identity").noise == DEFAULT_NOISE == get_track("eca").noise
+    assert BenchConfig("identity", track="style").noise == DEFAULT_NOISE
+    assert BenchConfig("identity", track="unseen").noise == UNSEEN_NOISE
+    told = BenchConfig("identity", track="unseen", noise="gaussian:sigma=3")
+    assert told.noise == "gaussian:sigma=3"
+
+
+def _one_manual_table(noise: str):
+    spec = get_track("eca")
+    manuals = spec.generated(1, 3, spec.generator_config(4, 4))
+    config = BenchConfig(
+        corrector="identity",
+        noise=noise,
+        image_size=96,
+        points_per_part=8,
+        seed=3,
+        isolation="in-process",
+    )
+    results = run_benchmark(manuals, config, progress=False)
+    assert results[0].noise_sigma == manual_noises(noise, 3, [manuals[0].seed])[0].fixed_sigma
+    return manuals, results_table(results)
+
+
+def test_per_manual_noise_draws_one_sigma_for_all_of_a_manuals_steps():
+    """`per=manual`: the run equals a run whose sigma is fixed at the manual's one draw."""
+    noise = "gaussian:sigma=0/250,per=manual"
+    manuals, table = _one_manual_table(noise)
+    (drawn,) = manual_noises(noise, 3, [manuals[0].seed])
+    sigma = drawn.sigma_min
+    _, fixed = _one_manual_table(f"gaussian:sigma={sigma:g}")
+    assert table.equals(fixed)
+    _, other = _one_manual_table(f"gaussian:sigma={250 - sigma:g}")
+    assert not table.equals(other)  # the level matters, so the equality above is no accident
+
+
+def test_per_manual_sigmas_are_stratified_over_the_run_and_ignore_its_order():
+    seeds = list(range(2**40, 2**40 + 41))
+    levels = manual_noises("gaussian:sigma=0/250,per=manual", 3, seeds)
+    counts = sorted(sum(n.sigma_min == v for n in levels) for v in (0.0, 250.0))
+    assert counts == [20, 21]  # a share to within one, not a binomial share
+    assert manual_noises("gaussian:sigma=0/250,per=manual", 4, seeds) != levels  # run seed
+    shuffled = seeds[::-1]
+    again = manual_noises("gaussian:sigma=0/250,per=manual", 3, shuffled)
+    assert dict(zip(shuffled, again, strict=True)) == dict(zip(seeds, levels, strict=True))
+    spread = sorted(n.sigma_min for n in manual_noises("gaussian:sigma=0-90,per=manual", 3, seeds))
+    assert all(
+        90 * r / 41 <= s < 90 * (r + 1) / 41 for r, s in enumerate(spread)
+    )  # one per stratum
+    assert all(n.per == "step" and n.levels is None for n in levels)
+    plain = manual_noises("gaussian:sigma=0-90", 3, seeds)
+    assert plain == [NoiseConfig(sigma_min=0, sigma_max=90)] * len(seeds)  # per step: as given
+
+
+def test_per_manual_csv_and_report_show_each_manuals_sigma(tmp_path):
+    noise = "gaussian:sigma=0/250,per=manual"
+    args = ["run", "identity", "--noise", noise, "--out", str(tmp_path), *ONE_MANUAL]
+    args += ["--manuals", "2"]  # the last one counts
+    result = CliRunner().invoke(main, args)
+    assert result.exit_code == 0, result.output
+    table = pd.read_csv(tmp_path / "per_manual.csv", dtype={"manual": str})
+    seeds = [int(m) for m in table["manual"]]
+    drawn = [n.sigma_min for n in manual_noises(noise, 1, seeds)]
+    assert table["noise_sigma"].tolist() == drawn and sorted(drawn) == [0.0, 250.0]
+    report = CliRunner().invoke(main, ["report", str(tmp_path), "--out", str(tmp_path / "r.html")])
+    assert report.exit_code == 0, report.output
+    assert "noise σ" in (tmp_path / "r.html").read_text()

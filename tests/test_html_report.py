@@ -99,7 +99,8 @@ def test_report_numbers_equal_results_json(runs):
     per_manual = pd.read_csv(out / "per_manual.csv", dtype={"manual": str})
     row = cells(page, "manuals")[0]["values"]
     assert row[0] == per_manual["manual"][0]
-    assert float(row[3]) == per_manual["asm_component_acc"][0]
+    assert float(row[3]) == per_manual["noise_sigma"][0]  # the default: one sigma per manual
+    assert float(row[4]) == per_manual["asm_component_acc"][0]
     conf = confusion(read_per_part(out / "per_part.csv")).to_numpy().ravel().tolist()
     found = [int(v) for v in re.findall(r'data-value="(\d+)">[\d,]+<br>', page)]
     assert found == conf

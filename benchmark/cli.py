@@ -11,13 +11,7 @@ from pathlib import Path
 
 import click
 
-from benchmark.config import (
-    DEFAULT_CPU_S,
-    DEFAULT_MEMORY_GIB,
-    DEFAULT_NOISE,
-    DEFAULT_TRACK,
-    UNSEEN_NOISE,
-)
+from benchmark.config import DEFAULT_CPU_S, DEFAULT_MEMORY_GIB, DEFAULT_TRACK
 from benchmark.errors import BenchError
 from legoeca.clitools import (
     MANUALS,
@@ -73,7 +67,7 @@ def list_cmd() -> None:
                 click.echo(f"  {'':<{width}}      -o {option.describe()}")
     click.echo("tracks (legoeca-bench run MODEL --track NAME; docs/BENCHMARK.md, Tracks):")
     for track in TRACKS.values():
-        click.echo(f"  {track.name:<{width}}  {track.summary}")
+        click.echo(f"  {track.name:<{width}}  {track.summary} (default noise {track.noise})")
 
 
 @main.command()
@@ -130,8 +124,8 @@ def list_cmd() -> None:
     "--noise",
     default=None,
     help="Noise of the assembler's manual image, e.g. gaussian:sigma=10-80 or "
-    "gaussian:sigma=0-90,per=manual.  [default: the track's calibrated noise; eca and style: "
-    f"{DEFAULT_NOISE}, unseen: {UNSEEN_NOISE}]",
+    "gaussian:sigma=0-90,per=manual.  [default: the track's calibrated noise, which "
+    "`legoeca-bench list` shows]",
 )
 @click.option(
     "--corrector-view",

@@ -164,6 +164,10 @@ def test_list_shows_the_tracks():
     lines = CliRunner().invoke(main, ["list"]).output.splitlines()
     start = next(i for i, line in enumerate(lines) if line.startswith("tracks "))
     assert [line.split()[0] for line in lines[start + 1 :]] == list(TRACKS)
+    assert all(
+        f"(default noise {t.noise})" in line
+        for t, line in zip(TRACKS.values(), lines[start + 1 :], strict=True)
+    )
 
 
 def test_tracks_are_declared():

@@ -74,7 +74,7 @@ cluster-deps:
 	  scripts/apt-install.sh $(CLUSTER_PKGS); \
 	fi
 
-# a single-node SLURM with its state in .cluster/ (docs/CLUSTER.md); `. .cluster/env` to use it
+# a single-node SLURM with its state in .cluster/ (docs/guide/cluster.md); `. .cluster/env` to use it
 cluster-up: cluster-deps
 	scripts/cluster-up.sh
 

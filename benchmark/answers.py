@@ -1,4 +1,5 @@
-"""A corrector's answer: its one plain format and its one check (docs/BENCHMARK.md, "Answers").
+"""A corrector's answer: its one plain format and its one check
+(docs/reference/writing-a-corrector.md, "Answers").
 
 An answer is one ``(status, Pose)`` per part of the step, in the order of ``view.parts``: a
 status in :data:`legoeca.assembly.STATUSES` and a Pose on the lattice (x and z multiples of

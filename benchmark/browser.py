@@ -1,4 +1,4 @@
-"""Load a page in headless Chromium and say what a person would get (docs/BENCHMARK.md,
+"""Load a page in headless Chromium and say what a person would get (docs/guide/benchmark.md,
 "Report"): the console's messages, the DOM after the scripts ran, a screenshot and the load time.
 
 Chromium is driven over the DevTools protocol on a pipe (``--remote-debugging-pipe``: fd 3

@@ -1,4 +1,5 @@
-"""The chains of poses the setwise protocol records and scores, declared once (docs/BENCHMARK.md).
+"""The chains of poses the setwise protocol records and scores, declared once
+(docs/reference/protocol.md).
 
 A chain is one sequence of poses per part per step: which history (predicted shape) it is
 added to, its per_part.csv column prefix and the Table 1 row it scores. The loop

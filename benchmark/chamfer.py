@@ -1,4 +1,5 @@
-"""The Chamfer distance of legoeca-bench (docs/BENCHMARK.md, "CD x1e5"), exact and fast.
+"""The Chamfer distance of legoeca-bench (docs/reference/protocol.md, "Chamfer distance"), exact and
+fast.
 
 CD(A, B) = mean_{a in A} min_{b in B} |a - b|^2 + mean_{b in B} min_{a in A} |a - b|^2, after
 dividing x, y, z by :data:`CD_NORMALISER_LDU`, times :data:`CD_SCALE`. The nearest neighbours

@@ -65,7 +65,7 @@ def list_cmd() -> None:
             click.echo(f"  {'':<{width}}    {step_name}: {step.summary}")
             for option in step.OPTIONS:
                 click.echo(f"  {'':<{width}}      -o {option.describe()}")
-    click.echo("tracks (legoeca-bench run MODEL --track NAME; docs/BENCHMARK.md, Tracks):")
+    click.echo("tracks (legoeca-bench run MODEL --track NAME; docs/reference/tracks.md):")
     for track in TRACKS.values():
         click.echo(f"  {track.name:<{width}}  {track.summary} (default noise {track.noise})")
 
@@ -174,14 +174,15 @@ def list_cmd() -> None:
     type=click.Choice(["sandbox", "in-process"]),
     default="sandbox",
     show_default=True,
-    help="Where the corrector runs: a sealed process (docs/SEAL.md), or here (debugging only).",
+    help="Where the corrector runs: a sealed process (docs/reference/seal.md), or here "
+    "(debugging only).",
 )
 @click.option(
     "--memory-limit",
     type=click.FloatRange(0.25, 4096),
     default=DEFAULT_MEMORY_GIB,
     show_default=True,
-    help="GiB of data memory the sealed corrector may hold (docs/SEAL.md, Limits).",
+    help="GiB of data memory the sealed corrector may hold (docs/reference/seal.md, 'Limits').",
 )
 @click.option(
     "--cpu-limit",

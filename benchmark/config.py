@@ -12,17 +12,17 @@ from legoeca.noise import NoiseConfig
 
 CORRECTOR_VIEWS = ("clean", "noisy")
 #: The default noise of the `eca` and `style` tracks, calibrated so that the assembler-alone
-#: row lands on the paper's MEPNet row (docs/BENCHMARK.md, "Calibration";
+#: row lands on the paper's MEPNet row (docs/reference/protocol.md, "Calibration";
 #: `perf/calibrate_noise.py`); each track declares its own (`benchmark.tracks.Track.noise`).
 #: It is lower than the dataset's default on purpose: the two answer different questions.
 DEFAULT_NOISE = "gaussian:sigma=0/250,per=manual"
 #: The `unseen` track's noise, calibrated with its generator configuration on the paper's
-#: Synthetic-LEGO row (docs/BENCHMARK.md, "Tracks").
+#: Synthetic-LEGO row (docs/reference/tracks.md, "unseen").
 UNSEEN_NOISE = "gaussian:sigma=45"
 DEFAULT_TRACK = "eca"  # the test setting of a run (benchmark.tracks)
 ISOLATIONS = ("sandbox", "in-process")
-#: The sealed corrector's limits (docs/SEAL.md, "Limits"): its data memory (heap and private
-#: writable mappings, RLIMIT_DATA; CUDA's address-space reservations do not count, so a GPU
+#: The sealed corrector's limits (docs/reference/seal.md, "Limits"): its data memory (heap and
+#: private writable mappings, RLIMIT_DATA; CUDA's address-space reservations do not count, so a GPU
 #: works), and the CPU seconds of one correct() call or of its start (RLIMIT_CPU, reset per
 #: call; all its threads count). `legoeca-bench run --memory-limit / --cpu-limit` raise them.
 DEFAULT_MEMORY_GIB = 8.0
@@ -78,7 +78,8 @@ class BenchConfig:
 
 
 def manual_noises(noise: str, run_seed: int, manual_seeds: Sequence[int]) -> list[NoiseConfig]:
-    """The noise of each of a run's manuals, in the order given (docs/BENCHMARK.md, "Protocol").
+    """The noise of each of a run's manuals, in the order given (docs/reference/protocol.md, "One
+    sigma per manual").
 
     Sigma drawn per step: ``noise`` itself for every manual. ``per=manual``: one sigma per
     manual, *stratified* over the run: each manual draws two uniforms from

@@ -1,4 +1,4 @@
-"""The HTML report of one or several benchmark runs (docs/BENCHMARK.md, "Report").
+"""The HTML report of one or several benchmark runs (docs/guide/benchmark.md, "Report").
 
 One static page, built only from each run folder's own files (results.json, per_part.csv,
 per_manual.csv and the step thumbnails of :mod:`benchmark.steps`): Table 1, the confusion

@@ -1,4 +1,5 @@
-"""Exact nearest-neighbour distances in 3-D: a k-d tree with tight node boxes (docs/BENCHMARK.md).
+"""Exact nearest-neighbour distances in 3-D: a k-d tree with tight node boxes
+(docs/reference/protocol.md, "Chamfer distance").
 
 The Chamfer distance of the benchmark queries millions of surface samples whose nearest
 neighbour is often far away (a misplaced part floats off the model). A k-d tree that prunes with

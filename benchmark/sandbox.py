@@ -15,8 +15,8 @@ This module is the proxy, both ends of it: the harness's :class:`SandboxedCorrec
 the child's loop. The bytes on the pipe are :mod:`benchmark.wire`'s (answers in the plain
 format of :mod:`benchmark.answers`, checked by the harness like any answer), the namespaces
 :mod:`benchmark.seal`'s; the child builds its corrector as an in-process run does
-(:func:`benchmark.registry.open_built_corrector`), under the limits of docs/SEAL.md
-"Limits". What the seal does and does not cover: docs/SEAL.md.
+(:func:`benchmark.registry.open_built_corrector`), under the limits of docs/reference/seal.md
+"Limits". What the seal does and does not cover: docs/reference/seal.md.
 """
 
 from __future__ import annotations
@@ -413,8 +413,8 @@ def _child_main(fd: int) -> None:
 
 
 class _Limits:
-    """The child's resource limits (docs/SEAL.md "Limits"): the memory one once, the CPU one
-    as a soft limit set again before each call (SIGXCPU ends the process past it)."""
+    """The child's resource limits (docs/reference/seal.md "Limits"): the memory one once, the CPU
+    one as a soft limit set again before each call (SIGXCPU ends the process past it)."""
 
     def __init__(self, memory_bytes: int, cpu_s: float, spec: str) -> None:
         self.memory_bytes, self.cpu_s, self.spec = memory_bytes, cpu_s, spec

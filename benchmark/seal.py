@@ -1,4 +1,4 @@
-"""The Linux seal of the corrector's process (docs/SEAL.md): namespaces, a read-only file
+"""The Linux seal of the corrector's process (docs/reference/seal.md): namespaces, a read-only file
 system with the hidden paths covered, a fresh /proc and /dev, then a nested user namespace that
 locks it all, with no_new_privs. :func:`seal` runs in the child before it imports any plug-in."""
 

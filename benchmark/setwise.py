@@ -1,4 +1,5 @@
-"""The setwise sequential protocol of legoeca-bench, one manual at a time (docs/BENCHMARK.md).
+"""The setwise sequential protocol of legoeca-bench, one manual at a time
+(docs/reference/protocol.md).
 
 This is the part of the benchmark a reviewer must trust; it reads top to bottom. For each
 test manual the chains of :mod:`benchmark.chains` start from an empty shape and walk its
@@ -116,7 +117,7 @@ def run_manual(
         statuses, corrected = check_answer(answer, corrected_history, parts, name_of(corrector))
         labels = {
             SHOWN: shown_labels,
-            # ties keep the match the corrector was shown (docs/BENCHMARK.md, "Matching")
+            # ties keep the match the corrector was shown (docs/reference/protocol.md, "Matching")
             CORRECTED: match_and_label(
                 catalog, truth, corrected, prefer=[lab.truth_index for lab in shown_labels]
             ),

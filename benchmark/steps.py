@@ -1,4 +1,4 @@
-"""Every step of a benchmark run as small pictures, for the HTML report (docs/BENCHMARK.md,
+"""Every step of a benchmark run as small pictures, for the HTML report (docs/guide/benchmark.md,
 "Report").
 
 Per step four thumbnails go into ``RUN/steps/MANUAL/``: the manual image, the noisy copy the

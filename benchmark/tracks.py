@@ -1,5 +1,5 @@
 """The benchmark's tracks: named test settings, each with the same metrics, seal and outputs
-(docs/BENCHMARK.md, "Tracks").
+(docs/reference/tracks.md).
 
 A track says which manuals a run generates (the generator configuration and the seed range of
 :func:`legoeca.seeds.bench_manual_seeds`) and how their images are drawn (a drawing style of
@@ -18,7 +18,7 @@ from legoeca.render.styles import Style, get_style
 from legoeca.seeds import BENCH_SEED_BASE, UNSEEN_SEED_BASE
 
 #: The `unseen` track's generator configuration: no dataset default uses any of these values
-#: (docs/BENCHMARK.md, "Tracks"; calibrated there on development seeds). Every kind about
+#: (docs/reference/tracks.md, "unseen"; calibrated on development seeds). Every kind about
 #: equally likely, so the kinds that are rare in training (tile, round, jumper, corner: 23 % of
 #: the parts drawn) make 60 % of them; smaller steps, up to six parts (mean 2.2, against 3.14);
 #: much larger models, 60 steps on average and up to 70 (against 27, up to 45); the camera from

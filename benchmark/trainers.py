@@ -1,6 +1,7 @@
 """Trainers are plug-ins too: ``legoeca-bench train MODEL [STEP]`` resolves MODEL with the one
 loader (:mod:`legoeca.plugins`: a built-in name, ``module:attr``, or an entry point in the
-group ``legoeca.trainers``) and runs one of its declared steps (docs/BENCHMARK.md, "Trainers").
+group ``legoeca.trainers``) and runs one of its declared steps
+(docs/reference/writing-a-corrector.md, "Trainers").
 
 A trainer is a :class:`Trainer` (or a class or function that makes one with no arguments):
 its name and its steps, each a :class:`TrainStep` with the options it declares. Every step
@@ -65,7 +66,8 @@ TRAINERS = Kind(
     {
         "scanet": Builtin(
             "benchmark.scanet.plugin:TRAINER",
-            "SCANet (docs/SCANET.md): steps train, prepare (the example cache), tune (on val)",
+            "SCANet (docs/models/scanet.md): steps train, prepare (the example cache), tune "
+            "(on val)",
         )
     },
     BenchError,

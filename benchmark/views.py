@@ -1,4 +1,5 @@
-"""What a corrector sees of one step (docs/BENCHMARK.md, "What a corrector sees").
+"""What a corrector sees of one step (docs/reference/writing-a-corrector.md, "What a corrector
+sees").
 
 Everything in a :class:`StepView` is built here from the assembler's
 :class:`legoeca.step.Prediction` on the *predicted* history, as fresh copies (a corrector

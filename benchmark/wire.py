@@ -1,4 +1,4 @@
-"""The sandbox's wire format (docs/SEAL.md): requests go to the child pickled, with the
+"""The sandbox's wire format (docs/reference/seal.md): requests go to the child pickled, with the
 catalog by name and a shape as its placements (rebuilt on the child's own catalog); answers
 come back in the plain format of :mod:`benchmark.answers`, read with an unpickler that refuses
 every global, so a corrector cannot run code in the harness."""

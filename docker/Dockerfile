@@ -27,7 +27,7 @@ RUN names=$(for p in ${MESA_PACKAGES}; do printf '%s ' "${p%%=*}"; done); \
 
 RUN useradd --create-home --uid 1000 legoeca
 
-# Dask workers started from this image run without the sampling profiler (docs/CLUSTER.md)
+# Dask workers started from this image run without the sampling profiler (docs/guide/cluster.md, "Dask worker settings")
 ENV VIRTUAL_ENV=/opt/venv PATH=/opt/venv/bin:$PATH PIP_NO_CACHE_DIR=1 PYOPENGL_PLATFORM=osmesa \
     DASK_DISTRIBUTED__WORKER__PROFILE__ENABLED=False
 WORKDIR /opt/legoeca

@@ -1,8 +1,9 @@
 """Poses on the LEGO lattice and the assembly (shape) that accepts or rejects placements.
 
-A pose is x, z in studs (half-stud steps), y in plates, yaw index 0-3 (docs/CONVENTIONS.md §1, §3).
-Validity follows docs/CONVENTIONS.md §4; the occupancy grid is the 130³ half-cell grid of
-docs/CONVENTIONS.md §5.
+A pose is x, z in studs (half-stud steps), y in plates, yaw index 0-3
+(docs/reference/conventions.md §1, §3).
+Validity follows docs/reference/conventions.md §4; the occupancy grid is the 130³ half-cell grid of
+docs/reference/conventions.md §5.
 `pose_status` is the one pose comparison that labels and metrics use.
 """
 
@@ -73,7 +74,7 @@ class Pose:
 
 
 def pose_status(part: Part, predicted: Pose, truth: Pose) -> str:
-    """docs/CONVENTIONS.md §6: `position` if the keypoint moved at all on the lattice,
+    """docs/reference/conventions.md §6: `position` if the keypoint moved at all on the lattice,
     `rotation` if the yaw is not equivalent under the part's symmetry, `both`, or `correct`."""
     wrong_pos = predicted.half != truth.half
     wrong_rot = not part.yaws_equivalent(predicted.yaw, truth.yaw)
@@ -102,7 +103,7 @@ class Placement:
 
 
 class InvalidPlacement(ValueError):
-    """A placement that breaks the validity rules of docs/CONVENTIONS.md §4."""
+    """A placement that breaks the validity rules of docs/reference/conventions.md §4."""
 
 
 def _flat(cells: np.ndarray) -> np.ndarray:
@@ -239,7 +240,8 @@ class Assembly:
 
     # ------------------------------------------------------------------ validity
     def check(self, part_id: str, pose: Pose) -> str | None:
-        """Why the part cannot go at this pose (None if it can): docs/CONVENTIONS.md §4."""
+        """Why the part cannot go at this pose (None if it can):
+        docs/reference/conventions.md §4."""
         part = self.catalog[part_id]
         if pose.y < 0:
             return "below the ground"
@@ -405,8 +407,8 @@ class Assembly:
 
 
 def part_grid(part: Part, yaw: int = 0) -> np.ndarray:
-    """A part's own voxels in a 65³ grid (docs/CONVENTIONS.md §5): same voxel size and y origin
-    (16) as the shape grid, centred on the part in x and z (origin at index 32)."""
+    """A part's own voxels in a 65³ grid (docs/reference/conventions.md §5): same voxel size and y
+    origin (16) as the shape grid, centred on the part in x and z (origin at index 32)."""
     g = np.zeros((65, 65, 65), dtype=bool)
     v = part.voxels_at(yaw).astype(np.int32) + (32, 16, 32)
     keep = np.all((v >= 0) & (v < 65), axis=1)

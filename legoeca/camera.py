@@ -2,7 +2,7 @@
 
 One definition serves the renderer (as an OpenGL camera pose) and the assembler (as a numpy
 projection), so what the assembler lifts is exactly what the renderer drew.
-World units are LDU with y up (docs/CONVENTIONS.md §1).
+World units are LDU with y up (docs/reference/conventions.md §1).
 """
 
 from __future__ import annotations

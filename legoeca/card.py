@@ -1,5 +1,5 @@
 """The dataset card of a generated dataset: README.md and croissant.json beside manifest.json
-(docs/SHARDS.md, "Dataset card").
+(docs/reference/shards.md, "Dataset card").
 
 Both are written from the manifest and the shards' small count columns only, so a card is a
 pure function of the dataset's content: the same seed gives the same bytes whatever the worker
@@ -48,7 +48,7 @@ REQUIRED_KEYS = (
 RUN_ONLY = ("workers", "backend")
 _MARK = "<!-- legoeca card:"
 
-# (table, column, Croissant data type, meaning): every column of a shard (docs/SHARDS.md)
+# (table, column, Croissant data type, meaning): every column of a shard (docs/reference/shards.md)
 SCHEMA: tuple[tuple[str, str, str, str], ...] = (
     ("manuals", "index", "sc:Integer", "manual index in the dataset"),
     ("manuals", "seed", "sc:Integer", "manual seed (the manual is a pure function of it)"),

@@ -34,7 +34,7 @@ def main() -> None:
     type=click.Choice(["table", "json", "markdown"]),
     default="table",
     show_default=True,
-    help="Table for people, JSON for programs, Markdown for docs/CONVENTIONS.md §2.",
+    help="Table for people, JSON for programs, Markdown for docs/reference/conventions.md §2.",
 )
 def parts(fmt: str) -> None:
     """List the 72-part vocabulary with footprints, heights, bounds and symmetry."""
@@ -64,7 +64,8 @@ SYMMETRY = {1: "4-fold", 2: "2-fold", 4: "none"}  # by the number of distinct ya
 
 
 def parts_markdown(records: list[dict]) -> str:
-    """The vocabulary as a Markdown table (the one in docs/CONVENTIONS.md §2 is this output)."""
+    """The vocabulary as a Markdown table (the one in docs/reference/conventions.md §2 is this
+    output)."""
     lines = [
         "| id | name | kind | footprint | height (plates) | yaw classes | symmetry | studs "
         "| anti-studs | base plate |",
@@ -190,7 +191,8 @@ def render_manual(seed: int, out: Path, size: int, backend: str | None, style: s
     "assembler_options",
     multiple=True,
     metavar="KEY=VALUE",
-    help="An option the assembler declares (repeatable; docs/BENCHMARK.md, Options).",
+    help="An option the assembler declares (repeatable; "
+    "docs/reference/writing-an-assembler.md, 'Loading and options').",
 )
 @click.option(
     "--image-size",

@@ -35,7 +35,7 @@ def executor_options(what: str):
             default="local",
             show_default=True,
             help=f"Where {what} run: local processes, a Dask cluster, a Dask LocalCluster, or "
-            "--workers Dask workers submitted as SLURM jobs (docs/CLUSTER.md).",
+            "--workers Dask workers submitted as SLURM jobs (docs/guide/cluster.md).",
         )(fn)
 
     return decorate

@@ -3,7 +3,7 @@
 Both runners (`legoeca generate`, `legoeca-bench run`) hand a list of independent tasks to
 `open_executor(...).map_unordered(fn, tasks, names)` and get `(task number, result)` pairs back
 as tasks finish, in any order, so they can update their manifest and progress bar as results
-arrive. Kinds (docs/CLUSTER.md):
+arrive. Kinds (docs/guide/cluster.md):
 
 - ``local``: loky worker processes on this machine (the default); a failure stops the run.
 - ``dask``: an existing Dask cluster, ``--scheduler tcp://HOST:PORT`` (or a scheduler file).
@@ -254,7 +254,8 @@ def restore_malloc_thresholds() -> bool:
     Dask's nanny starts every worker with ``MALLOC_TRIM_THRESHOLD_=65536``. Setting it also
     turns off glibc's dynamic mmap threshold, so each array over 128 KiB is a fresh mmap whose
     pages fault in again and are unmapped when freed. A step allocates and frees arrays of
-    1-12 MB by the hundred, and that made a task about 30 % slower (docs/CLUSTER.md). This sets
+    1-12 MB by the hundred, and that made a task about 30 % slower
+    (docs/notes/2026-12-cluster-executors.md). This sets
     both thresholds to the values glibc's dynamic rule reaches by itself."""
     if "MALLOC_TRIM_THRESHOLD_" not in os.environ:
         return False
@@ -328,7 +329,8 @@ def open_executor(config: ExecutorConfig) -> Iterator[LocalExecutor | DaskExecut
     settings = {
         # a task whose worker died comes back to map_unordered, which retries and logs it
         "distributed.scheduler.allowed-failures": 0,
-        # the workers' sampling profiler (every 10 ms) cost 16 % of a run (docs/CLUSTER.md)
+        # the workers' sampling profiler (every 10 ms) cost 16 % of a run
+        # (docs/notes/2026-12-cluster-executors.md)
         "distributed.worker.profile.enabled": False,
     }
     if config.kind == "slurm":

@@ -378,7 +378,7 @@ def run_generate(
     """Generate (or finish) the dataset in `out_dir`; return the summary of what it holds.
 
     `executor` says where the shard tasks run (default: `config.workers` local processes;
-    docs/CLUSTER.md). With `shard_count` K > 1 this run makes only shards `shard_index`,
+    docs/guide/cluster.md). With `shard_count` K > 1 this run makes only shards `shard_index`,
     `shard_index` + K, … (one job of an array); `legoeca merge` joins the parts."""
     if shard_count < 1 or not 0 <= shard_index < shard_count:
         raise UserError(
@@ -419,7 +419,7 @@ def run_generate(
             made_examples += entry.examples
             for k, v in t.items():
                 timings[k] = timings.get(k, 0.0) + v
-    if manifest.complete:  # the card describes a whole dataset (docs/SHARDS.md)
+    if manifest.complete:  # the card describes a whole dataset (docs/reference/shards.md)
         from .card import write_card
 
         write_card(out_dir, manifest)
@@ -449,7 +449,7 @@ _FINAL = (ManualFailed, UserError)
 def _shard_task(make: Callable, config: GenerateConfig, shard: int, out_dir: Path, progress):
     """`make(config, shard, out_dir, progress)` in a worker, once it is clear that the worker
     sees the run's folder: shards are written where the run's manifest is (a filesystem the
-    client and every worker share, docs/CLUSTER.md)."""
+    client and every worker share, docs/guide/cluster.md)."""
     if not (out_dir / MANIFEST).is_file():
         raise UserError(
             f"worker on {socket.gethostname()} cannot see {out_dir / MANIFEST}: the output "

@@ -1,5 +1,5 @@
-"""Label an assembler's poses against ground truth (docs/SHARDS.md, "Labels"): match per part
-type, then compare.
+"""Label an assembler's poses against ground truth (docs/reference/shards.md, "Labels"): match per
+part type, then compare.
 
 Matching. Parts of the same type (same LDraw id, aliases folded) are interchangeable, so the
 predictions of one type are matched one-to-one to the ground-truth parts of that type. Among all

@@ -1,8 +1,8 @@
 """Procedural manuals ("Synthetic LEGO"): connected models built step by step, seeded.
 
 A manual is a pure function of (seed, config): same seed, same manual, bit for bit.
-Every step is valid against the shape so far (docs/CONVENTIONS.md §4), and each new part is
-at least half visible from the manual's camera (and does not hide the step's other parts),
+Every step is valid against the shape so far (docs/reference/conventions.md §4), and each new part
+is at least half visible from the manual's camera (and does not hide the step's other parts),
 so the manual image shows it.
 """
 

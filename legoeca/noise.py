@@ -1,4 +1,4 @@
-"""Noise added to the manual image before the assembler sees it (docs/CONVENTIONS.md §6).
+"""Noise added to the manual image before the assembler sees it (docs/reference/conventions.md §6).
 
 Two models:
 - `gaussian` (default): Gaussian noise drawn in floating point, added, rounded and clipped
@@ -31,7 +31,7 @@ from .errors import UserError
 MODELS = ("gaussian", "scanet-uint8")
 PER = ("step", "manual")  # what one sigma draw covers: one image, or every image of a manual
 # The one place to tune the default noise: sigma drawn uniformly from this range (0..255 units).
-DEFAULT_SIGMA = (100.0, 180.0)  # docs/ASSEMBLER.md: the error mix this gives
+DEFAULT_SIGMA = (100.0, 180.0)  # docs/models/default-assembler.md, "Error mix"
 DEFAULT_MEAN = 0.0
 DEFAULT_COPIES = (3, 5)
 MAX_COPIES = 100  # noisy copies of one step image at most

@@ -157,8 +157,8 @@ class Kind:
 
 
 def default_assembler(env: PluginEnv) -> Any:
-    """The built-in training-free assembler (docs/ASSEMBLER.md), drawing with the env's
-    renderer."""
+    """The built-in training-free assembler (docs/models/default-assembler.md), drawing with the
+    env's renderer."""
     from .assemblers.default import DefaultAssembler
 
     return DefaultAssembler(renderer=env.renderer)

@@ -1,10 +1,10 @@
-"""Named dataset presets (docs/SHARDS.md, "Presets"): `legoeca generate --preset paper` makes
-LEGO-ECA at the paper's scale in one command, and says what that will cost before it starts.
+"""Named dataset presets (docs/guide/generate.md, "Presets"): `legoeca generate --preset paper`
+makes LEGO-ECA at the paper's scale in one command, and says what that will cost before it starts.
 
 A preset fixes what decides the dataset's size: the manual count and the noise, whose noisy
 copies per step are chosen so that the examples left after de-duplication come to the paper's
-count. The projection uses rates measured on the reference machine (2 cores, docs/SHARDS.md);
-the progress bar's ETA takes over once shards finish.
+count. The projection uses rates measured on the reference machine (2 cores, docs/RESULTS.md,
+"Dataset"); the progress bar's ETA takes over once shards finish.
 """
 
 from __future__ import annotations
@@ -22,7 +22,7 @@ class Preset:
     manuals: int
     noise: str  # a --noise text (legoeca.noise.NoiseConfig.parse)
     target_examples: int  # the paper's count this preset aims at
-    examples_per_manual: float  # measured (docs/SHARDS.md)
+    examples_per_manual: float  # measured (docs/RESULTS.md, "Dataset")
     cpu_seconds_per_manual: float  # measured: one worker's time per manual
     bytes_per_example: float  # measured: shard bytes per example
 
@@ -35,13 +35,14 @@ class Preset:
         return (
             f"preset {self.name}: {manuals} manuals, about {examples / 1000:.0f}k examples; "
             f"projected {hours:.1f} h with {workers} workers and {gib:.1f} GiB on disk "
-            "(rates of the reference 2-core machine, docs/SHARDS.md)"
+            "(rates of the reference 2-core machine, docs/RESULTS.md)"
         )
 
 
 # rates from `perf/perf_generate.py --manuals 16 --workers 2` (preset paper) on the reference
-# machine (docs/SHARDS.md, Presets and "The draw pass": CPU seconds per manual of the new code
-# with the renderer's own draw pass and the assembler's fourth round; bytes with schema-2 crops)
+# machine (docs/notes/2026-12-render-floor.md, "The draw pass": CPU seconds per manual of the new
+# code with the renderer's own draw pass and the assembler's fourth round; bytes with schema-2
+# crops)
 PRESETS = {
     "paper": Preset(
         name="paper",

@@ -32,9 +32,9 @@ def step_images(
     """The manual image of each step: the ground-truth model after that step, drawn in
     ``style`` (default: plain; `legoeca.render.styles`).
 
-    docs/CONVENTIONS.md §5. Drawn with `reuse=True`: the renderer keeps the last few frames,
-    so an assembler that draws the shape before step k + 1 on the same renderer (that shape is
-    step k's model) gets it without drawing it again, if the images are taken one at a time."""
+    docs/reference/conventions.md §5. Drawn with `reuse=True`: the renderer keeps the last few
+    frames, so an assembler that draws the shape before step k + 1 on the same renderer (that shape
+    is step k's model) gets it without drawing it again, if the images are taken one at a time."""
     from .render.styles import PLAIN
 
     placed: list[Placement] = []

@@ -1,4 +1,5 @@
-"""Every seed of legoeca and legoeca-bench, and the split rule, in one place (docs/SEEDS.md).
+"""Every seed of legoeca and legoeca-bench, and the split rule, in one place
+(docs/reference/seeds.md).
 
 Each random stream is a ``numpy.random.SeedSequence`` of a few integers and a *purpose*: a
 named constant saying what the stream is for, so two streams never share entropy by accident.

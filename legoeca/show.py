@@ -33,7 +33,8 @@ def find_example(reader: DatasetReader, index: int) -> Example:
 
 def noisy_copy(ex: Example, noise: NoiseConfig) -> np.ndarray:
     """The noisy manual image the assembler saw for `ex`, redrawn from the same noise stream
-    generation used (docs/SHARDS.md: the noise parameters reproduce the copy)."""
+    generation used (docs/reference/shards.md, "Seeds and splits": the noise parameters reproduce
+    the copy)."""
     noise = noise.for_manual(manual_sigma_rng(ex.manual_seed))  # per=manual: one sigma
     image, params = apply_noise(
         ex.manual_image(), noise_rng(ex.manual_seed, ex.step, ex.copy), noise

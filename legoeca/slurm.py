@@ -7,7 +7,7 @@ account, walltime, memory and the rest come from dask-jobqueue's configuration (
 defaults below where it leaves them unset. The job script is checked by ``sbatch --test-only``
 before anything is submitted, so a bad directive is one line at once; and the cluster is kept at
 N jobs while the run goes on, so a job that dies (scancel, a node lost, walltime) is replaced
-(docs/CLUSTER.md). dask-jobqueue is the ``slurm`` extra, imported only here.
+(docs/guide/cluster.md). dask-jobqueue is the ``slurm`` extra, imported only here.
 """
 
 from __future__ import annotations
@@ -29,7 +29,8 @@ DEFAULT_MEMORY = "4GB"
 KEEP_EVERY_MS = 1000
 # how long a vanished worker job is waited for before it counts as gone (Dask's default: 15 s)
 LOST_JOB_S = "3s"
-# what every worker job exports: the sampling profiler off (docs/CLUSTER.md)
+# what every worker job exports: the sampling profiler off (docs/guide/cluster.md, "Dask worker
+# settings")
 PROLOGUE = ["export DASK_DISTRIBUTED__WORKER__PROFILE__ENABLED=False"]
 
 

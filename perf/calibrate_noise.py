@@ -2,10 +2,11 @@
 
 The benchmark's default noise should put the assembler-alone row (setwise, on on-the-fly test
 manuals) where the paper's MEPNet row is: component accuracy 38.58 %, step accuracy 28.66 %,
-MTC 66.46 % (docs/BENCHMARK.md, "Calibration"). This script prints that curve: for each sigma
-it runs the `identity` corrector (whose row is the assembler's) on the same manuals and reports
-the three metrics. A sigma is written as `--noise` writes it: a number, a uniform range `A-B`
-drawn per step, or equiprobable levels `A/B/C` (docs/BENCHMARK.md, "Noise"). Tune on one run
+MTC 66.46 % (docs/reference/protocol.md, "Calibration"). This script prints that curve: for each
+sigma it runs the `identity` corrector (whose row is the assembler's) on the same manuals and
+reports the three metrics. A sigma is written as `--noise` writes it: a number, a uniform range
+`A-B` drawn per step, or equiprobable levels `A/B/C` (docs/reference/protocol.md, "Noise"). Tune on
+one run
 seed, then check the chosen sigma on another:
 
     python perf/calibrate_noise.py --sigmas 0,40,20-70,0/80 --manuals 12 --seed 101
@@ -14,9 +15,9 @@ seed, then check the chosen sigma on another:
     python perf/calibrate_noise.py --sigmas 0/250,0-100 --per manual --manuals 150 --seed 2
 
 ``--per manual`` draws one sigma per manual, stratified over the manuals (the benchmark's
-default, docs/BENCHMARK.md "Calibration", third round).
+default, docs/notes/2026-12-calibration-3.md).
 
-``--track`` measures another track's assembler row (docs/BENCHMARK.md, "Tracks").
+``--track`` measures another track's assembler row (docs/reference/tracks.md).
 
 The Chamfer distance is not part of the row being calibrated, so it is computed from few points
 (``--points``) to save time; every other setting is the benchmark's default.

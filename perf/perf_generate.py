@@ -2,9 +2,9 @@
 
 Generates N manuals of a preset (default `paper`: 9 noisy copies per step) twice on the same
 manuals, with the same workers: once as legoeca does now and once as the code before the render
-floor's rework (docs/SHARDS.md, "The draw pass"): each part crop cut from a full frame and
-resized (`full_frame_crop` below, reachable only here), every frame drawn by pyrender's own
-forward pass instead of `legoeca.render.draw`'s, on a page filled afresh (`old_code`). Then
+floor's rework (docs/notes/2026-12-render-floor.md, "The draw pass"): each part crop cut from a full
+frame and resized (`full_frame_crop` below, reachable only here), every frame drawn by pyrender's
+own forward pass instead of `legoeca.render.draw`'s, on a page filled afresh (`old_code`). Then
 re-renders exactly the images the dataset holds (step images, erroneous renders, part crops) both
 ways: the render floor. Time is CPU seconds summed over the workers (each task's own process
 time, every thread of the renderer included), so the ratios hold on a shared machine. Reports

@@ -1,5 +1,6 @@
-"""How heavy a run's HTML report is, and how fast it opens (`make perf`; docs/BENCHMARK.md,
-"Report").
+"""How heavy a run's HTML report is, and how fast it opens (`make perf`;
+docs/notes/2026-12-bench-speed.md,
+"The report").
 
 For a run folder (``--run RUN``; default: a fresh 2-manual identity run in a temporary folder)
 it draws the step pictures again into a copy of the run, timing them (CPU seconds per step),

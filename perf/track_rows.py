@@ -1,4 +1,4 @@
-"""One corrector's Table 1 rows on several tracks, on a few manuals (docs/BENCHMARK.md, "Tracks").
+"""One corrector's Table 1 rows on several tracks, on a few manuals (docs/reference/tracks.md).
 
 For a quick look at how far a corrector falls between tracks, without the run folders:
 

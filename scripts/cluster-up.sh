@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Start a single-node SLURM (munged, slurmctld, slurmd) on loopback, for tests and trying out
-# the SLURM recipes of docs/CLUSTER.md. Everything it writes lives in one state folder:
+# the SLURM recipes of docs/guide/cluster.md. Everything it writes lives in one state folder:
 #   CLUSTER_DIR  (default .cluster)  slurm.conf, the munge key, spools, logs, PID files, env
 #   CLUSTER_CPUS (default 2)         CPUs of the one node
 #   SLURMCTLD_PORT / SLURMD_PORT     (default 6817 / 6818)

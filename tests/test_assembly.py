@@ -1,4 +1,5 @@
-"""Validity rules (docs/CONVENTIONS.md §4), free connection points, pose equality, sampling."""
+"""Validity rules (docs/reference/conventions.md §4), free connection points, pose equality,
+sampling."""
 
 import numpy as np
 import pytest

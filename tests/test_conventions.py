@@ -1,4 +1,4 @@
-"""docs/CONVENTIONS.md says what the code does: its parts table is `legoeca parts --format
+"""docs/reference/conventions.md says what the code does: its parts table is `legoeca parts --format
 markdown`, and the numbers it states for the grid, the camera and the images are the code's."""
 
 from __future__ import annotations
@@ -16,7 +16,7 @@ from legoeca.manual import MAX_STEPS, ManualConfig
 from legoeca.parts import default_catalog
 from legoeca.parts.geometry import PLATE_HEIGHT, STUD_HEIGHT, STUD_PITCH, STUD_RADIUS
 
-DOC = Path(__file__).resolve().parents[1] / "docs" / "CONVENTIONS.md"
+DOC = Path(__file__).resolve().parents[1] / "docs" / "reference" / "conventions.md"
 TABLE = re.compile(
     r"<!-- parts table: `legoeca parts --format markdown` -->\n(.*?)\n<!-- end of parts table -->",
     re.S,
@@ -30,7 +30,7 @@ def _text() -> str:
 def _section(n: int) -> str:
     """The text of section `## n.` up to the next section, with line breaks as spaces."""
     m = re.search(rf"^## {n}\. .*?(?=^## |\Z)", _text(), re.S | re.M)
-    assert m, f"docs/CONVENTIONS.md has no section {n}"
+    assert m, f"docs/reference/conventions.md has no section {n}"
     return " ".join(m.group(0).split())
 
 
@@ -48,11 +48,12 @@ def test_sections_keep_the_numbering_the_code_cites():
 
 def test_the_parts_table_is_the_command_output():
     m = TABLE.search(_text())
-    assert m, "docs/CONVENTIONS.md lost its parts table markers"
+    assert m, "docs/reference/conventions.md lost its parts table markers"
     out = CliRunner().invoke(main, ["parts", "--format", "markdown"])
     assert out.exit_code == 0, out.output
     assert m.group(1).strip() == out.output.strip(), (
-        "regenerate the table in docs/CONVENTIONS.md §2 with `legoeca parts --format markdown`"
+        "regenerate the table in docs/reference/conventions.md §2 with "
+        "`legoeca parts --format markdown`"
     )
     assert len(m.group(1).strip().splitlines()) == 2 + len(default_catalog())
 

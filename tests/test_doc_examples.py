@@ -44,7 +44,9 @@ def test_the_corrector_example_runs_end_to_end(tmp_path, monkeypatch):
     code = example("reference/writing-a-corrector.md", "A complete corrector")
     _module(tmp_path, monkeypatch, "settle", code)
     out = tmp_path / "out"
-    res = CliRunner().invoke(bench_main, ["run", "settle:Settle", "-o", "depth=4", "--out", str(out), *TINY])
+    res = CliRunner().invoke(
+        bench_main, ["run", "settle:Settle", "-o", "depth=4", "--out", str(out), *TINY]
+    )
     assert res.exit_code == 0, res.output
     results = json.loads((out / "results.json").read_text())
     assert results["config"]["corrector_options"] == {"depth": 4}
@@ -54,7 +56,11 @@ def test_the_corrector_example_runs_end_to_end(tmp_path, monkeypatch):
     for r in rows:  # a part it kept keeps the assembler's pose; a moved one only went down
         assert (r["cor_x"], r["cor_z"], r["cor_yaw"]) == (r["asm_x"], r["asm_z"], r["asm_yaw"])
         kept = r["pred_status"] == "correct"
-        assert float(r["cor_y"]) == float(r["asm_y"]) if kept else float(r["cor_y"]) < float(r["asm_y"])
+        assert (
+            float(r["cor_y"]) == float(r["asm_y"])
+            if kept
+            else float(r["cor_y"]) < float(r["asm_y"])
+        )
 
 
 def test_the_assembler_example_runs_end_to_end(tmp_path, monkeypatch):
@@ -64,7 +70,9 @@ def test_the_assembler_example_runs_end_to_end(tmp_path, monkeypatch):
     args = ["run", "identity", "--assembler", "firstfit:FirstFit", "--out", str(out), *TINY]
     res = CliRunner().invoke(bench_main, args)
     assert res.exit_code == 0, res.output
-    assert json.loads((out / "results.json").read_text())["config"]["assembler"] == "firstfit:FirstFit"
+    assert (
+        json.loads((out / "results.json").read_text())["config"]["assembler"] == "firstfit:FirstFit"
+    )
     with (out / "per_part.csv").open() as f:
         rows = list(csv.DictReader(f))
     assert rows and all(float(r["asm_yaw"]) == 0 for r in rows)  # it places at yaw 0 only

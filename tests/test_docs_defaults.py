@@ -19,7 +19,7 @@ from legoeca.generate import GenerateConfig
 from legoeca.noise import DEFAULT_COPIES, DEFAULT_SIGMA, NoiseConfig
 
 ROOT = Path(__file__).resolve().parents[1]
-DOCS = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
+DOCS = [ROOT / "README.md", *sorted((ROOT / "docs").rglob("*.md"))]
 NUMBER = r"-?\d+(?:\.\d+)?"
 NOISE = re.compile(
     r"Default noise \((?P<scope>\w+)\): (?P<model>[\w-]+), sigma "
@@ -30,10 +30,14 @@ NOISE = re.compile(
 COPIES = re.compile(r"Default copies \((?P<scope>\w+)\): (?P<lo>\d+)\s*[–-]\s*(?P<hi>\d+) noisy")
 # Where each documented default must appear at least once.
 REQUIRED = {
-    ("noise", "dataset"): {"README.md", "ASSEMBLER.md"},
-    ("noise", "benchmark"): {"BENCHMARK.md"},
-    ("noise", "unseen"): {"BENCHMARK.md"},
-    ("copies", "dataset"): {"README.md"},
+    ("noise", "dataset"): {
+        "README.md",
+        "docs/models/default-assembler.md",
+        "docs/guide/generate.md",
+    },
+    ("noise", "benchmark"): {"README.md", "docs/reference/protocol.md"},
+    ("noise", "unseen"): {"docs/reference/protocol.md"},
+    ("copies", "dataset"): {"README.md", "docs/guide/generate.md"},
 }
 
 
@@ -77,14 +81,14 @@ def _marked_noise(m: re.Match) -> tuple:
 
 
 def documented() -> list[tuple[str, str, str, tuple]]:
-    """(file, kind, scope, value) of every marked default in README.md and docs/*.md."""
+    """(file, kind, scope, value) of every marked default in README.md and the docs pages."""
     found = []
     for path in DOCS:
-        text = path.read_text()
+        text, name = path.read_text(), path.relative_to(ROOT).as_posix()
         for m in NOISE.finditer(text):
-            found.append((path.name, "noise", m["scope"], _marked_noise(m)))
+            found.append((name, "noise", m["scope"], _marked_noise(m)))
         for m in COPIES.finditer(text):
-            found.append((path.name, "copies", m["scope"], (int(m["lo"]), int(m["hi"]))))
+            found.append((name, "copies", m["scope"], (int(m["lo"]), int(m["hi"]))))
     return found
 
 

@@ -283,7 +283,8 @@ def test_shard_slice_options_are_checked(tmp_path):
 
 
 def test_dask_local_workers_run_without_profiler_and_trimmed_malloc():
-    """The two Dask worker defaults that slowed tasks (docs/CLUSTER.md): the sampling
+    """The two Dask worker defaults that slowed tasks (docs/guide/cluster.md, "Dask worker
+    settings"): the sampling
     profiler is off in a dask-local cluster, and a task undoes the nanny's
     MALLOC_TRIM_THRESHOLD_ (glibc)."""
     import dask

@@ -1,4 +1,4 @@
-"""The sealed corrector is held to a memory and a CPU-time limit (docs/SEAL.md, "Limits"):
+"""The sealed corrector is held to a memory and a CPU-time limit (docs/reference/seal.md, "Limits"):
 past one, the run stops with one line naming the corrector and the limit, the harness lives
 on, the outputs written so far stay, and the same machine runs the next corrector."""
 

@@ -1,6 +1,6 @@
 """The perf scripts run end to end at the smallest sizes, so they cannot rot: the prepared GPU
 check (perf/gpu_check.py) on CPU, and perf/perf_generate.py, whose old part crops (cut from a
-full frame, docs/SHARDS.md "Part crops") also pin how the new crops relate to them."""
+full frame, docs/reference/shards.md "Part crops") also pin how the new crops relate to them."""
 
 from __future__ import annotations
 
@@ -84,9 +84,9 @@ def test_new_crops_differ_from_old_within_the_measured_bounds(fixed_crops):
         ((o.masks >= 0) & (n.masks >= 0)).sum() / ((o.masks >= 0) | (n.masks >= 0)).sum()
         for _, _, o, n in rows
     ]
-    # measured on this set (docs/SHARDS.md, "Part crops"): mean |diff| 10.0, 10.0 % of values
-    # off by more than 32, mask IoU mean 0.94 (min 0.88); small parts differ most (their old
-    # crops were magnified from a few dozen pixels)
+    # measured on this set (docs/notes/2026-12-render-floor.md, "Part crops"): mean |diff| 10.0,
+    # 10.0 % of values off by more than 32, mask IoU mean 0.94 (min 0.88); small parts differ most
+    # (their old crops were magnified from a few dozen pixels)
     assert diff.mean() < 12 and (diff > 32).mean() < 0.12
     assert np.mean(ious) > 0.92 and min(ious) > 0.8
 

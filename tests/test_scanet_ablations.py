@@ -1,5 +1,5 @@
-"""SCANet's config switches (docs/SCANET.md "Ablations" and "Deviations"): Table 2's ablations
-remove what they say, the fidelity switches do what they say, and with every switch at its
+"""SCANet's config switches (docs/models/scanet.md "Ablations" and "Deviations"): Table 2's
+ablations remove what they say, the fidelity switches do what they say, and with every switch at its
 default the shipped configs build today's module tree with today's numerics."""
 
 from __future__ import annotations

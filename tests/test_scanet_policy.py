@@ -1,5 +1,5 @@
-"""SCANet's correction policies by name (docs/SCANET.md "Correction policies"): `paper` is the
-paper's own and never reads the seat head; the seat policies keep their own names."""
+"""SCANet's correction policies by name (docs/models/scanet.md "Correction policies"): `paper` is
+the paper's own and never reads the seat head; the seat policies keep their own names."""
 
 from __future__ import annotations
 

@@ -1,6 +1,6 @@
 """SCANet under bfloat16 autocast, and the default configs' module tree and numerics pinned
-(docs/SCANET.md "Configs"): a checkpoint trained before a config switch existed stays loadable
-and means the same."""
+(docs/models/scanet.md "Configs"): a checkpoint trained before a config switch existed stays
+loadable and means the same."""
 
 from __future__ import annotations
 

@@ -239,7 +239,7 @@ def _as_schema(folder, version, shards=None):
 
 
 def test_schema_1_folders_are_read_but_each_shard_must_match_its_manifest(dataset, tmp_path):
-    """Schema 1 differs only in how part images were drawn (docs/SHARDS.md, "Part crops"):
+    """Schema 1 differs only in how part images were drawn (docs/reference/shards.md, "Part crops"):
     its folders validate and read as before; a shard of another version than its manifest's
     is refused by name."""
     d = copy_dataset(dataset, tmp_path / "v1")

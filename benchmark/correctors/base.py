@@ -4,9 +4,9 @@ A corrector is shown one step of the setwise benchmark (:class:`StepView`) and r
 each part the step adds and in the order of ``view.parts``, a :data:`Decision`: a status (one
 of ``correct``, ``position``, ``rotation``, ``both``) and the :class:`Pose` it wants the part
 to have. There is no ``None``: every part gets a pose, on the lattice and inside the 130³
-grid (docs/BENCHMARK.md, "Answers"); the harness refuses any other answer with an error
-naming the corrector and the field. Nothing in a :class:`StepView` is ground truth except the
-manual image itself (which *is* the manual). The one exception is the ``oracle`` sanity
+grid (docs/reference/writing-a-corrector.md, "Answers"); the harness refuses any other answer with
+an error naming the corrector and the field. Nothing in a :class:`StepView` is ground truth except
+the manual image itself (which *is* the manual). The one exception is the ``oracle`` sanity
 bound: a corrector that sets ``wants_ground_truth = True`` is called through
 ``correct_with_truth(view, truth)`` instead of ``correct(view)``, and the run is marked as
 using ground truth in its report.

@@ -1,5 +1,5 @@
 """What render-compare compares: raw RGB, or per-pixel features that a drawing style moves
-little (docs/BENCHMARK.md, "render-compare on the style track").
+little (docs/models/render-compare.md, "On the style track").
 
 A manual drawn in another style than the corrector's renders (another paper, light, shading
 and print tint) differs from them on every pixel, right pose or not, so raw RGB squared

@@ -1,4 +1,4 @@
-"""SCANet's prepared examples on disk (docs/SCANET.md, "Prepared examples"): made once per
+"""SCANet's prepared examples on disk (docs/models/scanet.md, "Prepared examples"): made once per
 dataset and config, one cache file per dataset shard, in parallel through the project's
 executors, and read back one example at a time (memory stays flat however large the data).
 

@@ -1,6 +1,6 @@
 """SCANet checkpoints: the device and precision a run uses, atomic save, checked load, and the
-model a checkpoint holds (docs/SCANET.md, "Checkpoints"). The corrector needs only this module,
-never the trainer."""
+model a checkpoint holds (docs/models/scanet.md, "Checkpoints"). The corrector needs only this
+module, never the trainer."""
 
 from __future__ import annotations
 

@@ -2,7 +2,7 @@
 
 `configs/small.json` (CPU-sized), `configs/paper.json` (the published sizes), `configs/tiny.json`
 and the ablation configs (`small-wo-ar`, ...) ship with the package; any other JSON file with
-the same keys works (docs/SCANET.md lists them).
+the same keys works (docs/models/scanet.md lists them).
 """
 
 from __future__ import annotations
@@ -15,7 +15,7 @@ from pathlib import Path
 from benchmark.errors import BenchError
 
 CONFIG_DIR = Path(__file__).parent / "configs"
-GRID = 130  # occupancy cells per axis, and position bins per axis (docs/SCANET.md)
+GRID = 130  # occupancy cells per axis, and position bins per axis (docs/models/scanet.md)
 PART_GRID = 64  # a part's own 65³ voxel grid (legoeca.assembly.part_grid), cut to 64³
 CHOICES = {
     "query_voxels": ("yaw", "canonical", "posed"),
@@ -26,7 +26,7 @@ CHOICES = {
 
 @dataclass(frozen=True)
 class ScanetConfig:
-    """Every size of the network and every training setting (docs/SCANET.md)."""
+    """Every size of the network and every training setting (docs/models/scanet.md)."""
 
     image_size: int = 128  # model input side (manual image and assembly render)
     crop_size: int = 64  # side the part images are resized to
@@ -49,13 +49,14 @@ class ScanetConfig:
     dropout: float = 0.1
     resnet_widths: tuple[int, ...] = (16, 32, 64)
     resnet_blocks: tuple[int, ...] = (1, 1, 1)
-    max_seats: int = 512  # seats scored per part (the most-voted; docs/SCANET.md)
+    max_seats: int = 512  # seats scored per part (the most-voted; docs/models/scanet.md)
     colour_blur: int = 9  # box filter (full-size pixels, odd) before seat colours are read
-    # Table 2's ablations (docs/SCANET.md "Ablations"): False removes that part of the network
+    # Table 2's ablations (docs/models/scanet.md "Ablations"): False removes that part of the
+    # network
     assembly_branch: bool = True  # the Assemble-Shape branch (render and shape after); w.o. AR
     image_encoder: bool = True  # the query's 2-D image encoder of the part's crop; w.o. IM
     pose_encoder: bool = True  # the query's 6-D pose MLP; w.o. 6D
-    # fidelity switches (docs/SCANET.md "Deviations"); the defaults keep the `small` model
+    # fidelity switches (docs/models/scanet.md "Deviations"); the defaults keep the `small` model
     query_voxels: str = "yaw"  # the query's part voxels: "yaw", "canonical" or "posed" (R and T)
     part_code: str = "mean"  # the bottleneck's part-type code: "mean" or "concat" (unique types)
     part_types: int = 5  # type slots of "concat" (the reference's 5)

@@ -1,5 +1,5 @@
 """Examples as SCANet's tensors: from shards (training) or from a StepView (benchmark), and
-batches padded to the largest part count with a `part_mask` (docs/SCANET.md).
+batches padded to the largest part count with a `part_mask` (docs/models/scanet.md).
 
 One prepared example holds `manual_image`, `render` (3, S, S) uint8; `shape_before`,
 `shape_after` (D, D, D) bool (the 130³ grids max-pooled); `pixel_index` (D³,) int64 (where each
@@ -257,7 +257,7 @@ def prepare_stored(
 def prepare_from_manual(config: ScanetConfig, table: PartTable, example, manual) -> dict:
     """`prepare_stored` with the true shape and pixel index built from `manual`
     (`legoeca.manual.Manual`) alone, no cache: the reference a cached example must equal and
-    what measures preparation's cost (docs/SCANET.md, "Prepared examples")."""
+    what measures preparation's cost (docs/models/scanet.md, "Prepared examples")."""
     return prepare_stored(
         config,
         table,

@@ -1,6 +1,6 @@
 """One training epoch and one evaluation of SCANet, over prepared examples read by a torch
-DataLoader (docs/SCANET.md, "Training"): batches in a seeded order that does not depend on the
-number of loader workers, pinned memory and non-blocking copies on CUDA, and no host-device
+DataLoader (docs/models/scanet.md, "Training"): batches in a seeded order that does not depend on
+the number of loader workers, pinned memory and non-blocking copies on CUDA, and no host-device
 sync inside the loop (the loss is summed on the device and read once per epoch)."""
 
 from __future__ import annotations

@@ -1,6 +1,6 @@
 """Poses as SCANet's classes: position bins per axis, folded yaws, the normalised 6-D pose.
 
-Bins are the 130 occupancy cells per axis (docs/SCANET.md): x and z in half studs from cell
+Bins are the 130 occupancy cells per axis (docs/models/scanet.md): x and z in half studs from cell
 65, y in half plates from cell 16, so a lattice pose has x/z bins `2x + 65`, `2z + 65` and an
 even-offset y bin `2y + 16`. Yaws fold to the smallest yaw of their symmetry class.
 """

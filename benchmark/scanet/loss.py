@@ -1,6 +1,6 @@
-"""SCANet's loss (docs/SCANET.md): alpha * CE(x + y + z) + beta * CE(yaw) + gamma * CE(status)
-+ delta * CE(seat), on every decoder layer's heads, averaged over the layers. The status term
-covers every real part; the position term the parts whose position is wrong (status position
+"""SCANet's loss (docs/models/scanet.md): alpha * CE(x + y + z) + beta * CE(yaw) + gamma *
+CE(status) + delta * CE(seat), on every decoder layer's heads, averaged over the layers. The status
+term covers every real part; the position term the parts whose position is wrong (status position
 or both) and the rotation term those whose yaw is wrong (rotation or both): the policy reads a
 pose head only when the status says that part of the pose is wrong, so that is the question
 each head learns. The seat term covers every part whose true position is one of its seats:

@@ -1,4 +1,4 @@
-"""The SCANet network (docs/SCANET.md): backbone, difference extractor, component queries,
+"""The SCANet network (docs/models/scanet.md): backbone, difference extractor, component queries,
 DETR-style transformer with padding masked, and the status / rotation / position heads.
 
 `Scanet(config, table)(batch)` returns one dict of logits per decoder layer (the last is the
@@ -7,7 +7,7 @@ answer; the others feed the auxiliary losses): `status` (B, P, 4), `rotation` (B
 into absolute bins), and `seats` (B, P, C) (one score per seat, `SEAT_PAD` on padded seats).
 Padded parts are never encoded, never attended to, and their rows are meaningless.
 
-The config's switches (docs/SCANET.md "Ablations", "Deviations") remove the Assemble-Shape
+The config's switches (docs/models/scanet.md "Ablations", "Deviations") remove the Assemble-Shape
 branch, the query's image encoder or its pose MLP, and choose the query voxels, the part code
 and where the positional terms go; their defaults build the model of `small` checkpoints.
 """
@@ -147,7 +147,7 @@ class Scanet(nn.Module):
             Residual(fused, c.d_model, stride=2), Residual(c.d_model, c.d_model, 2)
         )
         # component pose encoder: [3-D voxels + 6-D pose | 2-D image], d_model / 2 each; without
-        # the image encoder the first half widens to the whole query (docs/SCANET.md)
+        # the image encoder the first half widens to the whole query (docs/models/scanet.md)
         half = c.d_model // 2
         width = half if c.image_encoder else c.d_model
         self.part_voxels = VoxelCodeEncoder(c.part_encoder, width)
@@ -159,8 +159,8 @@ class Scanet(nn.Module):
             cells, count = part_cells(table)
             self.register_buffer("part_cells", cells, persistent=False)
             self.register_buffer("part_cell_count", count, persistent=False)
-        # reference points (our addition, docs/SCANET.md): the difference-extractor input at the
-        # part's image position, and a sine encoding of that position
+        # reference points (our addition, docs/models/scanet.md): the difference-extractor input at
+        # the part's image position, and a sine encoding of that position
         self.reference_features = nn.Linear(fused, c.d_model)
         self.reference_position = nn.Linear(c.d_model, c.d_model)
         # transformer
@@ -177,9 +177,9 @@ class Scanet(nn.Module):
         # component pose corrector
         self.status_head = _mlp(c.d_model, c.d_model, N_STATUS)
         self.rotation_head = _mlp(c.d_model, c.d_model, N_YAWS)
-        # relative to the assembler's bin (our addition, docs/SCANET.md)
+        # relative to the assembler's bin (our addition, docs/models/scanet.md)
         self.position_head = _mlp(c.d_model, c.d_model, 3 * (2 * GRID - 1))
-        # seat head (our addition, docs/SCANET.md): each seat's image evidence, its yaw and
+        # seat head (our addition, docs/models/scanet.md): each seat's image evidence, its yaw and
         # whether it is the assembler's position, scored against the part's query
         self.seat_features = nn.Linear(fused, c.d_model)
         looks = (2 if c.assembly_branch else 1) * (2 if c.image_encoder else 1)

@@ -1,4 +1,4 @@
-"""SCANet as plug-ins of the benchmark (docs/SCANET.md): its corrector factory and trainer,
+"""SCANet as plug-ins of the benchmark (docs/models/scanet.md): its corrector factory and trainer,
 with the options each declares. Importing this module does not import torch; the factory and
 the trainer's steps import what they run."""
 
@@ -26,7 +26,7 @@ CACHE = Option("cache", Path, help="prepared-example cache folder (default: DATA
 CONFIG = Option(
     "config",
     default="small",
-    help="small, paper, tiny (a smoke test), an ablation (docs/SCANET.md) or a JSON file",
+    help="small, paper, tiny (a smoke test), an ablation (docs/models/scanet.md) or a JSON file",
 )
 
 #: The corrector's options (`legoeca-bench run scanet -o KEY=VALUE`).

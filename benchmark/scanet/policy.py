@@ -1,4 +1,4 @@
-"""The correction policies (docs/SCANET.md "Correction policies"): from head outputs to
+"""The correction policies (docs/models/scanet.md "Correction policies"): from head outputs to
 (status, pose), one function per name in `POLICIES`.
 
 `paper` is the paper's own: the argmax status decides; `correct` keeps the assembler's pose,
@@ -211,7 +211,7 @@ def seats_policy(
     return decided if decided is not None else paper_policy(part, current, heads, threshold)
 
 
-# every policy by name (docs/SCANET.md "Correction policies"); `paper` is the default
+# every policy by name (docs/models/scanet.md "Correction policies"); `paper` is the default
 POLICIES: dict[str, Callable[..., tuple[str, Pose]]] = {
     "paper": paper_policy,
     "seat-position": seat_position_policy,

@@ -1,5 +1,5 @@
 """Seats: the valid lattice poses at which a part can mate with the shape before the step, the
-candidates of SCANet's seat head (our addition, docs/SCANET.md).
+candidates of SCANet's seat head (our addition, docs/models/scanet.md).
 
 A seat is a row (hx, y, hz, yaw) in half studs, plates, half studs and quarter turns, at one
 representative yaw per symmetry class. Seats are the MEPNet-style connection candidates

@@ -1,4 +1,4 @@
-"""The SCANet weights that ship with the package, and their model card (docs/SCANET.md,
+"""The SCANet weights that ship with the package, and their model card (docs/models/scanet.md,
 "Shipped weights"): `legoeca-bench run scanet` without `-o checkpoint=…` uses them, with the
 policy and threshold the card says were chosen on the val split."""
 

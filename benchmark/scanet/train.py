@@ -1,4 +1,4 @@
-"""Train SCANet on a generated dataset (docs/SCANET.md): `legoeca-bench train scanet ...`.
+"""Train SCANet on a generated dataset (docs/models/scanet.md): `legoeca-bench train scanet ...`.
 
 The dataset's train and val examples are prepared once into a cache (`cache.py`; made here on
 first use). Each epoch is a seeded shuffle of the train split (`engine.train_one_epoch`), then

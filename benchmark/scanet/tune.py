@@ -1,4 +1,4 @@
-"""Choose SCANet's policy and threshold on the val split (docs/SCANET.md, "Choosing the
+"""Choose SCANet's policy and threshold on the val split (docs/models/scanet.md, "Choosing the
 policy"): the share of val parts each policy leaves at the correct pose, at each threshold,
 from one pass of the trained model. The benchmark never informs this choice."""
 

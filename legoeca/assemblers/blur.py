@@ -1,7 +1,7 @@
 """Gaussian blur of an (h, w, c) float32 image along its two image axes, exactly as
 `scipy.ndimage.gaussian_filter(image, (s, s, 0), mode="nearest")` computes it (the same kernel,
 the same float64 sums in the same order, float32 between the passes), several times faster:
-the assembler blurs two 512² images per call (docs/ASSEMBLER.md, Speed)."""
+the assembler blurs two 512² images per call (docs/models/default-assembler.md, "Speed")."""
 
 from __future__ import annotations
 

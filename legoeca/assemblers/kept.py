@@ -4,7 +4,8 @@ A placed part changes the working depth map and its colour's evidence table only
 pixels of its footprint. A candidate's score reads the table and the depth map only at the
 pixels its template's points project to, and the box around those pixels is known exactly
 (the projection floors a sum that grows with the point's image coordinate), so a candidate
-whose box misses the footprint's box keeps its score to the bit (docs/ASSEMBLER.md, Speed).
+whose box misses the footprint's box keeps its score to the bit (docs/models/default-assembler.md,
+"Speed").
 """
 
 from __future__ import annotations

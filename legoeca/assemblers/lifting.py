@@ -1,6 +1,6 @@
 """MEPNet-style lifting: candidate 3-D placements from connection alignments.
 
-The rules are docs/CONVENTIONS.md §4.
+The rules are docs/reference/conventions.md §4.
 
 Every pairing of one of the new part's connection points with a free connection point of the
 shape (its anti-studs on free studs, or its studs under free anti-studs) fixes a translation;

@@ -2,10 +2,10 @@
 
 The table is (levels, (h + 2) * (w + 2)) float32 in -1..1, laid out and valued as
 `Evidence.score_table` describes; candidate scoring and footprints read only a small part of it
-(docs/ASSEMBLER.md, Speed), so an entry is computed the first time it is read. Every entry is
-the same float32 arithmetic as the whole-map computation: the exponent and the product with
-the change weight in compiled loops, numpy's own `exp` in between (on a contiguous float32
-array, which gives each element the same bits wherever it sits), so the values are equal to
+(docs/models/default-assembler.md, "Speed"), so an entry is computed the first time it is read.
+Every entry is the same float32 arithmetic as the whole-map computation: the exponent and the
+product with the change weight in compiled loops, numpy's own `exp` in between (on a contiguous
+float32 array, which gives each element the same bits wherever it sits), so the values are equal to
 the bit whatever order they are asked for in.
 """
 

@@ -1,4 +1,4 @@
-"""Torch networks shared by learned correctors and assemblers (docs/SCANET.md).
+"""Torch networks shared by learned correctors and assemblers (docs/models/scanet.md).
 
 Importing this package imports torch; nothing outside learned models should import it.
 """

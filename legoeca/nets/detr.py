@@ -1,5 +1,5 @@
 """DETR's transformer layers (post-norm), with the positional terms added at every layer
-(docs/SCANET.md "Deviations"): the memory's encoding to the queries and keys of every encoder
+(docs/models/scanet.md "Deviations"): the memory's encoding to the queries and keys of every encoder
 self-attention and to the keys of every decoder cross-attention, the query embedding to the
 queries and keys of every decoder self-attention and to the queries of its cross-attention.
 The values never carry a positional term."""

@@ -1,4 +1,4 @@
-"""The shape-conditioned stacked hourglass (MEPNet's backbone; docs/SCANET.md).
+"""The shape-conditioned stacked hourglass (MEPNet's backbone; docs/models/scanet.md).
 
 Input: an image with the projected shape features concatenated as extra channels, and one
 code vector per example (the step's part types) joined at every hourglass bottleneck.

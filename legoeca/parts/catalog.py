@@ -77,7 +77,8 @@ class Part:
 
     @property
     def keypoint(self) -> tuple[float, float, float]:
-        """The point whose position is compared: the top centre, in LDU (docs/CONVENTIONS.md §1)."""
+        """The point whose position is compared: the top centre, in LDU
+        (docs/reference/conventions.md §1)."""
         return (0.0, self.spec.height * geometry.PLATE_HEIGHT, 0.0)
 
     def to_record(self) -> dict:

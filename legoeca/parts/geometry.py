@@ -1,8 +1,9 @@
 """Procedural geometry of a part: occupancy voxels, connection points, a mesh, and symmetry.
 
-Local frame at yaw 0, origin at the bottom centre of the footprint, y up (docs/CONVENTIONS.md §1).
-Voxels are half cells (10 x 4 x 10 LDU, docs/CONVENTIONS.md §5) indexed so voxel (i, j, k) spans
-[10i, 10i+10) x [4j, 4j+4) x [10k, 10k+10) LDU. Connection points are integer triples
+Local frame at yaw 0, origin at the bottom centre of the footprint, y up
+(docs/reference/conventions.md §1).
+Voxels are half cells (10 x 4 x 10 LDU, docs/reference/conventions.md §5) indexed so voxel (i, j, k)
+spans [10i, 10i+10) x [4j, 4j+4) x [10k, 10k+10) LDU. Connection points are integer triples
 (half-studs along x, plates along y, half-studs along z).
 """
 

@@ -1,6 +1,6 @@
 """The 72-part vocabulary of Synthetic LEGO: ids, names, kinds, footprints, heights.
 
-The list is docs/CONVENTIONS.md §2.
+The list is docs/reference/conventions.md §2.
 
 A spec says what a part is; `geometry.py` turns a spec into occupancy, connection points
 and a mesh. Footprint is (nx, nz) studs at yaw 0; slopes fall towards +x.

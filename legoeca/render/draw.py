@@ -3,7 +3,7 @@
 pyrender's forward pass sets five uniforms per node by name (a `glGetUniformLocation` and a
 checked PyOpenGL call each), sorts and poses every node of the scene (drawn or not) and resets
 the same GL state before every draw. With one node per part that costs about 0.3 ms per part,
-which is most of a manual-sized frame on a CPU renderer (docs/SHARDS.md, "The draw pass").
+which is most of a manual-sized frame on a CPU renderer (docs/reference/shards.md, "The draw pass").
 
 `install` replaces that pass, for SEG passes only, with one that issues the same GL calls
 that change anything, in the same order and with the same values: the same nodes drawn in

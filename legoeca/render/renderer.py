@@ -193,7 +193,8 @@ class Renderer:
         With `crop`, the square `crop_square` gives is drawn directly at `crop` x `crop`
         pixels (the camera narrowed to it, `Camera.crop`); a square wider than `crop` frame
         pixels is drawn at CROP_SUPERSAMPLE times that and resized down (bilinear for colour,
-        nearest for masks and depth), the antialiasing of a downscale (docs/SHARDS.md).
+        nearest for masks and depth), the antialiasing of a downscale (docs/reference/shards.md,
+        "Part crops").
         """
         if crop is None:
             return self.render([item], camera, color=color, masks=masks, depth=depth)
@@ -215,7 +216,8 @@ class Renderer:
         computed from the part's projected vertices without drawing: centred on the part's
         projected box (clipped to the image), with CROP_MARGIN of its longer side free on
         each side plus a pixel; the whole image, centred, when the part is out of view. It
-        is the square of the part's drawn pixels within a pixel (docs/SHARDS.md)."""
+        is the square of the part's drawn pixels within a pixel (docs/reference/shards.md, "Part
+        crops")."""
         t = np.asarray(item.transform, float)
         uv, _ = camera.project(np.asarray(item.mesh.vertices, float) @ t[:3, :3].T + t[:3, 3])
         size = np.array([camera.width, camera.height], float)

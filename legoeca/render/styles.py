@@ -5,7 +5,7 @@ shader uses for its lighting term, how that term shades an item (smooth, or cel-
 bands), how thick and dark the lines are at id and depth breaks (outlines) and at lighting
 breaks inside an item (creases), a gain on the item colours (print variation) and the paper
 colour. ``plain`` is the renderer's own look, byte for byte (`shading.shade`);
-docs/BENCHMARK.md ("Tracks") describes ``booklet``, the benchmark's second style.
+docs/reference/tracks.md ("style") describes ``booklet``, the benchmark's second style.
 """
 
 from __future__ import annotations

@@ -5,7 +5,7 @@ checks that every part was made with the same content config, seed and legoeca v
 every shard is intact (sha256, schema, counts; the file's own shard index, seed and config),
 that no shard is in two parts and that none is missing; then it hard-links (or, across
 filesystems, copies) the shards into OUT and writes the joined manifest last. The result is
-byte-for-byte what a single run writes (docs/CLUSTER.md).
+byte-for-byte what a single run writes (docs/guide/cluster.md).
 """
 
 from __future__ import annotations

@@ -1,8 +1,8 @@
 """The shard schema: version, table and column names, and the records a writer takes.
 
-A shard is one HDF5 file of whole manuals laid out as flat, row-aligned tables (docs/SHARDS.md):
-`manuals`, `steps`, `step_parts`, `examples`, `example_parts`. Rows of a child table point at
-their parent row; parents hold `*_start`/`n_*` ranges into their children.
+A shard is one HDF5 file of whole manuals laid out as flat, row-aligned tables
+(docs/reference/shards.md): `manuals`, `steps`, `step_parts`, `examples`, `example_parts`. Rows of a
+child table point at their parent row; parents hold `*_start`/`n_*` ranges into their children.
 """
 
 from __future__ import annotations
@@ -14,7 +14,8 @@ import numpy as np
 from ..assembly import GRID_SHAPE, STATUSES, Placement, Pose
 from ..seeds import SPLITS as SPLITS
 
-# 2: part images drawn at their own size (1: cut from a full frame); docs/SHARDS.md, "Part crops"
+# 2: part images drawn at their own size (1: cut from a full frame); docs/reference/shards.md, "Part
+# crops"
 SCHEMA_VERSION = 2
 # versions a reader can read: their tables are the same, only how part images were drawn differs
 READABLE_VERSIONS = (1, 2)
@@ -22,7 +23,8 @@ SHARD_PATTERN = "shard-{:05d}.h5"
 MANIFEST = "manifest.json"
 TEMP_SUFFIX = ".tmp"
 PACKED_OCCUPANCY = int(np.prod(GRID_SHAPE)) // 8  # bytes of one np.packbits'd 130³ grid
-GZIP_LEVEL = 4  # HDF5 deflate level for images and voxels (docs/SHARDS.md: measured)
+# HDF5 deflate level for images and voxels (measured: docs/notes/2026-12-shards-encoding.md)
+GZIP_LEVEL = 4
 
 
 def pack_occupancy(grid: np.ndarray) -> np.ndarray:

@@ -25,8 +25,9 @@ import pandas as pd
 from benchmark.config import DEFAULT_TRACK
 from benchmark.errors import BenchError
 from benchmark.metrics import STATUSES, confusion, read_per_part
-from benchmark.report import STATUS_LABELS, TABLE_COLUMNS, atomic_write
+from benchmark.report import STATUS_LABELS, TABLE_COLUMNS
 from benchmark.steps import KINDS, STEPS_DIR, ensure_step_pictures
+from legoeca import atomic
 
 REPORT = "report.html"
 #: the settings that make a benchmark track: runs compared side by side must share them
@@ -137,7 +138,7 @@ def report_runs(
     for run in runs:
         with_pictures(run, manuals_of, workers, progress)
     out = Path(out)
-    atomic_write(out, build_page(runs, out))
+    atomic.write_text(out, build_page(runs, out), mkdir=True)
     return out
 
 

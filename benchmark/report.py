@@ -10,10 +10,8 @@ import importlib.metadata
 import importlib.util
 import json
 import math
-import os
 import platform
 import subprocess
-import tempfile
 from pathlib import Path
 from typing import Any
 
@@ -26,6 +24,7 @@ from benchmark.metrics import (
     mtc,
     step_accuracy,
 )
+from legoeca import atomic
 
 METRIC_KEYS: tuple[str, ...] = ("component_acc", "step_acc", "mtc", "cr", "mpr", "cd")
 
@@ -117,7 +116,7 @@ def write_results_json(
         "metrics_version": metrics_version,
     }
     text = json.dumps(_jsonable(payload), indent=2, allow_nan=False) + "\n"
-    atomic_write(Path(path), text)
+    atomic.write_text(path, text, mkdir=True)
 
 
 def _jsonable(obj: Any) -> Any:
@@ -135,19 +134,6 @@ def _jsonable(obj: Any) -> Any:
     if isinstance(obj, float) and not math.isfinite(obj):
         raise ValueError(f"results.json cannot hold the non-finite number {obj!r}")
     return obj
-
-
-def atomic_write(path: Path, text: str) -> None:
-    """Write ``text`` to ``path`` through a temporary file in the same folder and a rename."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
 
 
 def collect_versions() -> dict:

@@ -13,7 +13,6 @@ Nothing here runs while the corrector does, so nothing it can reach changes.
 from __future__ import annotations
 
 import json
-import os
 import shutil
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
@@ -24,6 +23,7 @@ import numpy as np
 import pandas as pd
 
 from benchmark.config import manual_noises
+from legoeca import atomic
 from legoeca.assembly import Placement, Pose
 from legoeca.manual import Manual
 from legoeca.noise import NoiseConfig
@@ -132,12 +132,11 @@ def _thumbnail(image: np.ndarray, side: int):
 
 def _save(image, path: Path) -> None:
     """Write one thumbnail (PNG or JPEG by suffix) through a temporary name."""
-    tmp = path.with_name(path.name + ".tmp")
-    if path.suffix == ".jpg":
-        image.save(tmp, "JPEG", quality=JPEG_QUALITY)
-    else:
-        image.save(tmp, "PNG")  # zlib level 6: optimize=True saves 10 % for 4x the time
-    os.replace(tmp, path)
+    with atomic.writing(path) as tmp:
+        if path.suffix == ".jpg":
+            image.save(tmp, "JPEG", quality=JPEG_QUALITY)
+        else:
+            image.save(tmp, "PNG")  # zlib level 6: optimize=True saves 10 % for 4x the time
 
 
 def step_file(manual: str, step: int, kind: str) -> str:
@@ -256,7 +255,8 @@ def write_step_pictures(
     from benchmark.sources import manual_id
 
     run = Path(run)
-    final, tmp = run / STEPS_DIR, run / (STEPS_DIR + ".tmp")
+    final = run / STEPS_DIR
+    tmp = atomic.temp_path(final)
     shutil.rmtree(tmp, ignore_errors=True)
     tmp.mkdir(parents=True)
     wanted = set(df["manual"].astype(str))
@@ -281,7 +281,7 @@ def write_step_pictures(
     }
     (tmp / INDEX).write_text(json.dumps(index, separators=(",", ":"), sort_keys=True) + "\n")
     shutil.rmtree(final, ignore_errors=True)
-    os.replace(tmp, final)
+    atomic.commit(tmp, final)
     return index
 
 

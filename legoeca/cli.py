@@ -269,7 +269,8 @@ def generate(
 ) -> None:
     """Generate (or resume) LEGO-ECA: labelled assembler errors in HDF5 shards."""
     from .executors import ExecutorConfig, TaskFailed
-    from .generate import GenerateConfig, ManualFailed, default_workers, parse_steps, run_generate
+    from .genconfig import GenerateConfig, parse_steps
+    from .generate import ManualFailed, default_workers, run_generate
     from .manual import ManualConfig
     from .noise import NoiseConfig
     from .plugins import ASSEMBLERS, check_options, find, parse_pairs

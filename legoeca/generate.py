@@ -1,12 +1,11 @@
-"""Generate LEGO-ECA: manuals -> noisy step images -> assembler poses -> labels -> shards.
+"""Generate LEGO-ECA: the parallel, resumable runner that writes a dataset's shards.
 
-`generate_manual_records(config, index)` is a pure function of (config, index): the manual
-seed comes from the master seed and the index, and every random draw after it is seeded from
-the manual seed (all through `legoeca.seeds`); each step goes through `legoeca.step`.
 `run_generate` writes shards of `shard_size` manuals in parallel (legoeca.executors: loky or
-Dask; each task builds its own tools, `legoeca.tools`, and is the one writer of its shard), so
-the bytes of every shard depend on the seed and the config only, never on the worker count. A
-rerun keeps the shards whose checksum matches the manifest and redoes the others.
+Dask; each task builds its own tools, `legoeca.tools`, and is the one writer of its shard), each
+manual's records made by `legoeca.manual_records` (a pure function of config and index), so
+the bytes of every shard depend on the seed and the config (`legoeca.genconfig`) only, never on
+the worker count. A rerun keeps the shards whose checksum matches the manifest and redoes the
+others; a complete dataset gets its card (`legoeca.card`).
 
 Scale: the default ManualConfig averages about 27 steps, with 3-5 (mean 4) noisy copies each,
 so 1429 manuals give about 1429 x 27 x 4 = 154k assembler answers before identical answers
@@ -18,119 +17,28 @@ from __future__ import annotations
 
 import contextlib
 import json
-import math
 import os
 import socket
 import sys
 import threading
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field, fields, replace
+from dataclasses import dataclass, replace
 from pathlib import Path
 
-from .assembly import STATUSES, Assembly
+from .assembly import STATUSES
+from .card import write_card
 from .configdiff import differing_keys
 from .errors import UserError
 from .executors import ExecutorConfig, open_executor
-from .labels import dedupe, match_and_label
-from .manual import ManualConfig, generate_manual
-from .noise import NoiseConfig, apply_noise
-from .seeds import (
-    DEFAULT_SPLITS,
-    copies_rng,
-    manual_seed,
-    manual_sigma_rng,
-    noise_rng,
-    split_of,
-)
+from .genconfig import PAPER_MANUALS, GenerateConfig, content_config
+from .manual_records import generate_manual_records, open_worker
+from .seeds import manual_seed
 from .shards.manifest import Manifest, ShardEntry, legoeca_version, read_manifest
-from .shards.schema import (
-    MANIFEST,
-    SCHEMA_VERSION,
-    SHARD_PATTERN,
-    TEMP_SUFFIX,
-    ExampleRecord,
-    ManualRecord,
-    PartRecord,
-    StepRecord,
-    pack_occupancy,
-)
+from .shards.schema import MANIFEST, SCHEMA_VERSION, SHARD_PATTERN, TEMP_SUFFIX
 from .shards.writer import ShardWriter, sha256_file
-from .step import Prediction, assemble, listed_parts
-from .tools import Tools, open_tools
-
-PAPER_MANUALS = 1429
 
 
-@dataclass(frozen=True)
-class GenerateConfig:
-    """Everything that decides a dataset's content, plus how to run it (workers, backend)."""
-
-    manuals: int = PAPER_MANUALS
-    seed: int = 0
-    shard_size: int = 16
-    noise: NoiseConfig = field(default_factory=NoiseConfig)
-    manual: ManualConfig = field(default_factory=ManualConfig)
-    splits: tuple[float, float, float] = DEFAULT_SPLITS  # train / val / test, by manual
-    part_crop: int = 128  # side of each part image, pixels
-    assembler: str = "default"  # a plug-in spec (legoeca.plugins): name, module:attr, entry point
-    #: the assembler's declared options (`-o KEY=VALUE`), checked by the CLI
-    assembler_options: dict = field(default_factory=dict)
-    workers: int = 1
-    backend: str | None = None  # offscreen GL backend; None = automatic
-
-    # run settings that do not change a byte of the output
-    RUN_ONLY = ("workers", "backend")
-
-    def __post_init__(self) -> None:
-        if self.manuals < 1:
-            raise UserError(f"--manuals must be at least 1, got {self.manuals}")
-        if self.shard_size < 1:
-            raise UserError(f"--shard-size must be at least 1, got {self.shard_size}")
-        if self.workers < 1:
-            raise UserError(f"--workers must be at least 1, got {self.workers}")
-        if self.seed < 0:
-            raise UserError(f"--seed must be non-negative, got {self.seed}")
-        if self.part_crop < 8:
-            raise UserError(f"part crop must be at least 8 pixels, got {self.part_crop}")
-        s = tuple(float(v) for v in self.splits)
-        if len(s) != 3 or min(s) < 0 or not math.isclose(sum(s), 1.0, abs_tol=1e-9):
-            raise UserError(
-                f"split fractions {list(self.splits)} must be 3 non-negative numbers summing to 1"
-            )
-        object.__setattr__(self, "splits", s)
-
-    @property
-    def n_shards(self) -> int:
-        return math.ceil(self.manuals / self.shard_size)
-
-    def shard_manuals(self, shard: int) -> range:
-        """The manual indices shard `shard` holds."""
-        return range(shard * self.shard_size, min((shard + 1) * self.shard_size, self.manuals))
-
-    def to_dict(self) -> dict:
-        d = {f.name: getattr(self, f.name) for f in fields(self)}
-        d["noise"] = self.noise.to_dict()
-        d["manual"] = self.manual.to_dict()
-        d["splits"] = list(self.splits)
-        if not d["assembler_options"]:  # absent when none: older datasets still match
-            del d["assembler_options"]
-        return d
-
-    def content_dict(self) -> dict:
-        """The config without run-only settings: what must match for a resume."""
-        return {k: v for k, v in self.to_dict().items() if k not in self.RUN_ONLY}
-
-    @classmethod
-    def from_dict(cls, d: dict) -> GenerateConfig:
-        d = dict(d)
-        d["noise"] = NoiseConfig.from_dict(d["noise"])
-        d["manual"] = ManualConfig.from_dict(d["manual"])
-        d["splits"] = tuple(d["splits"])
-        return cls(**d)
-
-
-# ---------------------------------------------------------------------- workers
 class ManualFailed(RuntimeError):
     """Generating one manual failed: names the manual and the cause (the run stops)."""
 
@@ -140,95 +48,6 @@ class ManualFailed(RuntimeError):
 
     def __str__(self) -> str:
         return f"manual {self.index} (seed {self.seed}) failed: {self.cause}"
-
-
-def open_worker(config: GenerateConfig) -> contextlib.AbstractContextManager[Tools]:
-    """The tools of one generation process: a renderer sized for the manual images and the
-    configured assembler, closed after."""
-    return open_tools(
-        config.manual.image_size,
-        config.assembler,
-        backend=config.backend,
-        options=config.assembler_options,
-    )
-
-
-# ---------------------------------------------------------------------- one manual
-def generate_manual_records(
-    config: GenerateConfig, index: int, worker: Tools | None = None
-) -> ManualRecord:
-    """All records of manual `index`: a pure function of (config, index). `worker` only saves
-    building a renderer and assembler per call."""
-    if worker is None:
-        with open_worker(config) as w:
-            return generate_manual_records(config, index, w)
-    from .scene import step_images
-
-    cat, renderer = worker.catalog, worker.renderer
-    seed = manual_seed(config.seed, index)
-    with worker.timed("manual"):
-        manual = generate_manual(seed, config.manual, cat)
-    camera = manual.camera
-    # one image at a time: the renderer then still holds step k's frame when the assembler
-    # draws the shape before step k + 1 (the same scene), and answers without drawing it
-    images = step_images(manual, renderer, cat)
-    shape = Assembly(cat)
-    noise = config.noise.for_manual(manual_sigma_rng(seed))  # per=manual: one sigma
-    steps = []
-    for k, step in enumerate(manual.steps):
-        with worker.timed("render"):
-            image = next(images)
-        truth = step.parts
-        listed = listed_parts(truth)
-        n_copies = noise.sample_copies(copies_rng(seed, k))
-        answers, noises = [], []
-        for c in range(n_copies):
-            noisy, params = apply_noise(image, noise_rng(seed, k, c), noise)
-            with worker.timed("assemble"):
-                answers.append(assemble(worker, noisy, shape, listed, camera))
-            noises.append(params)
-        with worker.timed("label"):
-            ids = [p.part_id for p in truth]
-            keep = dedupe(cat, ids, answers)
-            labelled = [match_and_label(cat, truth, answers[c]) for c in keep]
-            before = pack_occupancy(shape.grid)
-        examples = []
-        for c, labels in zip(keep, labelled, strict=True):
-            pred = Prediction(worker, camera, shape, listed, answers[c])
-            with worker.timed("render"):
-                # every pose exactly right: the render is the step's manual image, bit for bit
-                exact = answers[c] == tuple(p.pose for p in truth)
-                render = image.copy() if exact else pred.render()
-                crops = pred.part_images(crop=config.part_crop)
-            with worker.timed("label"):
-                occ_after = pack_occupancy(pred.shape_after.grid)
-            parts = [
-                PartRecord(
-                    p.part_id,
-                    cat[p.part_id].spec.kind,
-                    p.color,
-                    lab.predicted,
-                    lab.correct,
-                    lab.status,
-                    lab.truth_index,
-                    crop,
-                )
-                for p, lab, crop in zip(truth, labels, crops, strict=True)
-            ]
-            examples.append(ExampleRecord(c, noises[c], parts, render, occ_after))
-        steps.append(
-            StepRecord(
-                k,
-                image,
-                list(truth),
-                [cat[p.part_id].spec.kind for p in truth],
-                before,
-                examples,
-            )
-        )
-        for p in truth:
-            shape.add(p, check=False)
-    return ManualRecord(index, seed, split_of(seed, config.splits), manual.to_json(), steps)
 
 
 # ---------------------------------------------------------------------- one shard
@@ -338,7 +157,7 @@ def _resume_plan(config: GenerateConfig, out_dir: Path, log: Callable[[str], Non
             f"{out_dir} holds a dataset of schema version {old.schema_version}, this legoeca "
             f"writes {SCHEMA_VERSION}; use a new --out or empty it"
         )
-    diff = differing_keys(old.config, config.to_dict(), ignore=GenerateConfig.RUN_ONLY)
+    diff = differing_keys(content_config(old.config), config.content_dict())
     if diff or old.seed != config.seed:
         raise UserError(
             f"{out_dir} holds a dataset made with another config "
@@ -420,8 +239,6 @@ def run_generate(
             for k, v in t.items():
                 timings[k] = timings.get(k, 0.0) + v
     if manifest.complete:  # the card describes a whole dataset (docs/SHARDS.md)
-        from .card import write_card
-
         write_card(out_dir, manifest)
     statuses = dict.fromkeys(STATUSES, 0)
     for e in manifest.shards:
@@ -499,17 +316,3 @@ def default_workers() -> int:
         return max(1, len(os.sched_getaffinity(0)))
     except AttributeError:
         return max(1, os.cpu_count() or 1)
-
-
-def parse_steps(text: str | None) -> dict:
-    """`MIN-MAX` (or `N`) steps per manual as ManualConfig keywords; UserError if malformed."""
-    if text is None:
-        return {}
-    lo, sep, hi = text.partition("-")
-    try:
-        a, b = int(lo), int(hi if sep else lo)
-    except ValueError:
-        raise UserError(f"--steps {text!r}: use MIN-MAX, e.g. 15-40") from None
-    if not 1 <= a <= b:
-        raise UserError(f"--steps {text!r}: need 1 <= MIN <= MAX")
-    return {"min_steps": a, "max_steps": b, "mean_steps": (a + b) / 2}

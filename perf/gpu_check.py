@@ -83,7 +83,8 @@ def main(argv: list[str] | None = None) -> dict:
     from benchmark.scanet.config import load_config
     from benchmark.scanet.engine import Loop, train_one_epoch
     from legoeca.executors import ExecutorConfig
-    from legoeca.generate import GenerateConfig, run_generate
+    from legoeca.genconfig import GenerateConfig
+    from legoeca.generate import run_generate
     from legoeca.manual import ManualConfig
 
     cores = os.cpu_count() or 1

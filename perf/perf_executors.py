@@ -23,7 +23,8 @@ import time
 from pathlib import Path
 
 from legoeca.executors import ExecutorConfig
-from legoeca.generate import GenerateConfig, run_generate
+from legoeca.genconfig import GenerateConfig
+from legoeca.generate import run_generate
 from legoeca.shards.merge import merge_parts
 
 N = int(os.environ.get("PERF_MANUALS", 4))

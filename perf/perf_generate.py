@@ -33,7 +33,8 @@ import numpy as np
 from joblib import Parallel, delayed
 
 from legoeca.assembly import STATUSES, Placement
-from legoeca.generate import GenerateConfig, make_shard
+from legoeca.genconfig import GenerateConfig
+from legoeca.generate import make_shard
 from legoeca.manual import Manual, ManualConfig
 from legoeca.noise import NoiseConfig
 from legoeca.presets import get_preset

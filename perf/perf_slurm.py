@@ -28,7 +28,8 @@ import perf_executors
 from perf_executors import WORKERS, quiet
 
 from legoeca.executors import ExecutorConfig
-from legoeca.generate import GenerateConfig, run_generate
+from legoeca.genconfig import GenerateConfig
+from legoeca.generate import run_generate
 from legoeca.shards.merge import merge_parts
 
 ROOT = Path(__file__).resolve().parent.parent

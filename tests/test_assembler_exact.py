@@ -270,11 +270,11 @@ def test_kept_scores_equal_fresh_scores_along_real_steps(monkeypatch):
     import legoeca.assemblers.default as default
     from legoeca.assemblers import DefaultAssembler, StepInput, StepPart
     from legoeca.assemblers.scoring import score_points
-    from legoeca.generate import noise_rng
     from legoeca.manual import ManualConfig, generate_manual
     from legoeca.noise import NoiseConfig, apply_noise
     from legoeca.render import Renderer
     from legoeca.scene import step_images
+    from legoeca.seeds import noise_rng
 
     counts = {"kept": 0, "checked": 0}
     plain = default.DefaultAssembler._candidates

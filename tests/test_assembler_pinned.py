@@ -17,10 +17,10 @@ import numpy as np
 import pytest
 
 from legoeca.assemblers import DefaultAssembler, StepInput, StepPart
-from legoeca.generate import noise_rng
 from legoeca.manual import ManualConfig, generate_manual
 from legoeca.noise import NoiseConfig, apply_noise
 from legoeca.scene import step_images
+from legoeca.seeds import noise_rng
 
 PINNED = Path(__file__).parent / "data" / "assembler_poses.json"
 SEEDS = (3, 11)

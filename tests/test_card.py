@@ -12,18 +12,12 @@ import pytest
 from click.testing import CliRunner
 from test_generate import tiny
 
-from legoeca.card import (
-    CROISSANT,
-    README,
-    REQUIRED_KEYS,
-    SCHEMA,
-    check_card,
-    content_digest,
-    generate_command,
-)
+from legoeca.card import REQUIRED_KEYS, check_card
+from legoeca.card_facts import CROISSANT, README, SCHEMA, content_digest
 from legoeca.cli import main
 from legoeca.errors import UserError
-from legoeca.generate import GenerateConfig, run_generate
+from legoeca.genconfig import GenerateConfig, generate_command
+from legoeca.generate import run_generate
 from legoeca.shards import open_dataset, read_manifest
 
 

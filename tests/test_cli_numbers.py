@@ -17,7 +17,8 @@ from click.testing import CliRunner
 from benchmark.cli import main as bench_main
 from legoeca.assembly import Pose
 from legoeca.cli import main as legoeca_main
-from legoeca.generate import GenerateConfig, run_generate
+from legoeca.genconfig import GenerateConfig
+from legoeca.generate import run_generate
 from legoeca.manual import ManualConfig
 from legoeca.noise import NoiseConfig
 

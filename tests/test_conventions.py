@@ -11,7 +11,7 @@ from click.testing import CliRunner
 from legoeca.assembly import GRID_ORIGIN, GRID_SHAPE, GRID_SPAN_LDU, VOXEL_LDU, part_grid
 from legoeca.camera import DEFAULT_AZIMUTH, DEFAULT_ELEVATION
 from legoeca.cli import main
-from legoeca.generate import GenerateConfig
+from legoeca.genconfig import GenerateConfig
 from legoeca.manual import MAX_STEPS, ManualConfig
 from legoeca.parts import default_catalog
 from legoeca.parts.geometry import PLATE_HEIGHT, STUD_HEIGHT, STUD_PITCH, STUD_RADIUS

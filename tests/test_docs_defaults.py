@@ -15,7 +15,7 @@ from benchmark.cli import main as bench_main
 from benchmark.config import BenchConfig
 from benchmark.tracks import TRACKS
 from legoeca.cli import main as legoeca_main
-from legoeca.generate import GenerateConfig
+from legoeca.genconfig import GenerateConfig
 from legoeca.noise import DEFAULT_COPIES, DEFAULT_SIGMA, NoiseConfig
 
 ROOT = Path(__file__).resolve().parents[1]

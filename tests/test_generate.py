@@ -19,13 +19,10 @@ from click.testing import CliRunner
 from legoeca.assembly import Pose, pose_status
 from legoeca.cli import main
 from legoeca.errors import UserError
-from legoeca.generate import (
-    GenerateConfig,
-    ManualFailed,
-    generate_manual_records,
-    run_generate,
-)
+from legoeca.genconfig import GenerateConfig
+from legoeca.generate import ManualFailed, run_generate
 from legoeca.manual import ManualConfig, generate_manual
+from legoeca.manual_records import generate_manual_records
 from legoeca.noise import NoiseConfig, apply_noise
 from legoeca.parts import default_catalog
 from legoeca.seeds import manual_seed, noise_rng, split_of
@@ -367,7 +364,7 @@ def test_an_exact_answer_renders_as_the_manual_image():
     """Generation stores the step image as the render of an answer whose poses are exactly the
     truth's: drawing that answer gives the same bytes."""
     from legoeca.assembly import Assembly
-    from legoeca.generate import open_worker
+    from legoeca.manual_records import open_worker
     from legoeca.scene import step_images
     from legoeca.step import Prediction, listed_parts
 

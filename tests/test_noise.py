@@ -147,7 +147,7 @@ def test_for_manual_fixes_one_draw_and_leaves_per_step_noise_alone():
     "text", ["gaussian:sigma=0/250,copies=2,per=manual", "gaussian:sigma=5-9,mean=-2,copies=3-5"]
 )
 def test_the_card_writes_a_noise_text_that_reads_back(text):
-    from legoeca.card import noise_text
+    from legoeca.genconfig import noise_text
 
     config = NoiseConfig.parse(text)
     assert NoiseConfig.parse(noise_text(config.to_dict())) == config

@@ -15,8 +15,9 @@ from benchmark.sources import generated_manuals
 from legoeca import plugins
 from legoeca.assembly import Pose
 from legoeca.errors import UserError
-from legoeca.generate import GenerateConfig, generate_manual_records
+from legoeca.genconfig import GenerateConfig
 from legoeca.manual import ManualConfig
+from legoeca.manual_records import generate_manual_records
 from legoeca.noise import NoiseConfig
 from legoeca.parts import default_catalog
 from legoeca.plugins import ASSEMBLERS, PluginEnv

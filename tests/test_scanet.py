@@ -95,7 +95,8 @@ def one_thread():
 @pytest.fixture(scope="module")
 def tiny_data(tmp_path_factory):
     """2 manuals of 2 steps at 64 px, one in train and one in val (master seed 0)."""
-    from legoeca.generate import GenerateConfig, run_generate
+    from legoeca.genconfig import GenerateConfig
+    from legoeca.generate import run_generate
     from legoeca.manual import ManualConfig
 
     out = tmp_path_factory.mktemp("scanet") / "data"

@@ -32,7 +32,8 @@ from legoeca.shards.writer import sha256_file
 @pytest.fixture(scope="module")
 def data(tmp_path_factory) -> Path:
     """4 one-manual shards of 2-3 steps at 64 px, split between train and val."""
-    from legoeca.generate import GenerateConfig, run_generate
+    from legoeca.genconfig import GenerateConfig
+    from legoeca.generate import run_generate
     from legoeca.manual import ManualConfig
 
     out = tmp_path_factory.mktemp("cache") / "data"

@@ -14,7 +14,8 @@ from PIL import Image
 from legoeca.assembly import Pose
 from legoeca.cli import main
 from legoeca.errors import UserError
-from legoeca.generate import GenerateConfig, run_generate
+from legoeca.genconfig import GenerateConfig
+from legoeca.generate import run_generate
 from legoeca.manual import ManualConfig
 from legoeca.noise import NoiseConfig
 from legoeca.shards import open_dataset

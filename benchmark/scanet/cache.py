@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
 import sys
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -27,6 +26,7 @@ import torch
 from torch.utils.data import Dataset
 
 from benchmark.errors import BenchError
+from legoeca import atomic
 from legoeca.assembly import Assembly
 from legoeca.errors import UserError
 from legoeca.executors import ExecutorConfig, open_executor
@@ -191,9 +191,7 @@ def _read_index(folder: Path, config: ScanetConfig) -> dict:
 
 
 def _write_index(folder: Path, index: dict) -> None:
-    tmp = folder / (CACHE_JSON + TEMP_SUFFIX)
-    tmp.write_text(json.dumps(index, indent=1, sort_keys=True) + "\n")
-    os.replace(tmp, folder / CACHE_JSON)
+    atomic.write_text(folder / CACHE_JSON, json.dumps(index, indent=1, sort_keys=True) + "\n")
 
 
 def prepare_shard(config: dict, shard: str, shard_sha256: str, out: str) -> dict:
@@ -205,7 +203,7 @@ def prepare_shard(config: dict, shard: str, shard_sha256: str, out: str) -> dict
     path, out_path = Path(shard), Path(out)
     if sha256_file(path) != shard_sha256:
         raise BenchError(f"{path}: sha256 differs from the manifest's (run `legoeca validate`)")
-    tmp = out_path.with_name(out_path.name + TEMP_SUFFIX)
+    tmp = atomic.temp_path(out_path)
     manuals = {e.index: e for e in shard_manual_entries(path)}
     rows = {"examples": 0, "parts": 0, "seats": 0, "manuals": 0}
     counts = dict.fromkeys(SPLITS, 0)
@@ -242,10 +240,8 @@ def prepare_shard(config: dict, shard: str, shard_sha256: str, out: str) -> dict
                 _append_item(f, rows, item, manual_row[ex.manual_index], ex)
                 counts[ex.split] += 1
             f.attrs["examples"] = rows["examples"]
-        with open(tmp, "rb+") as fh:
-            os.fsync(fh.fileno())
         digest = sha256_file(tmp)
-        os.replace(tmp, out_path)
+        atomic.commit(tmp, out_path, fsync=True)
     except BaseException:
         tmp.unlink(missing_ok=True)
         raise

@@ -5,13 +5,13 @@ never the trainer."""
 from __future__ import annotations
 
 import contextlib
-import os
 import platform
 from pathlib import Path
 
 import torch
 
 from benchmark.errors import BenchError
+from legoeca import atomic
 from legoeca.parts import default_catalog
 
 from .config import ScanetConfig
@@ -75,13 +75,8 @@ def set_rng_state(state: dict, device: torch.device) -> None:
 
 def save_checkpoint(path: Path, state: dict) -> None:
     """Write a checkpoint atomically (temporary file, fsync, rename)."""
-    path = Path(path)
-    tmp = path.with_name(path.name + ".tmp")
-    with open(tmp, "wb") as f:
+    with atomic.writing(path, fsync=True) as tmp, open(tmp, "wb") as f:
         torch.save(state, f)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
 
 
 def load_checkpoint(path: Path | str) -> dict:

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import csv
 import math
-import os
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -20,6 +19,7 @@ import numpy as np
 import torch
 
 from benchmark.errors import BenchError
+from legoeca import atomic
 from legoeca.configdiff import differing_keys
 from legoeca.executors import ExecutorConfig
 
@@ -179,8 +179,7 @@ def _part_crop(folder: Path) -> int:
 
 def write_log(out: Path, history: list[dict]) -> None:
     """RUN/log.csv: one row per epoch (LOG_COLUMNS)."""
-    tmp = out / "log.csv.tmp"
-    with open(tmp, "w", newline="") as f:
+    with atomic.writing(out / "log.csv") as tmp, open(tmp, "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=LOG_COLUMNS)
         w.writeheader()
         for row in history:
@@ -190,7 +189,6 @@ def write_log(out: Path, history: list[dict]) -> None:
                     for k in LOG_COLUMNS
                 }
             )
-    os.replace(tmp, out / "log.csv")
 
 
 def plot_curves(out: Path, history: list[dict]) -> None:
@@ -214,7 +212,6 @@ def plot_curves(out: Path, history: list[dict]) -> None:
     b.set_title("validation")
     b.legend(fontsize=7)
     fig.tight_layout()
-    tmp = out / "curves.tmp.png"
-    fig.savefig(tmp, dpi=100)
+    with atomic.writing(out / "curves.png") as tmp:
+        fig.savefig(tmp, dpi=100, format="png")
     plt.close(fig)
-    os.replace(tmp, out / "curves.png")

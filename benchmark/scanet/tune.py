@@ -5,10 +5,10 @@ from one pass of the trained model. The benchmark never informs this choice."""
 from __future__ import annotations
 
 import json
-import os
 from pathlib import Path
 
 from benchmark.errors import BenchError
+from legoeca import atomic
 
 from .cache import CachedExamples, prepare_cache
 from .checkpoint import load_model, pick_device
@@ -58,9 +58,7 @@ def _manifest_sha(data: Path) -> str:
 
 def write_tune(result: dict, path: Path) -> None:
     """The sweep as JSON, written atomically."""
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps(result, indent=1) + "\n")
-    os.replace(tmp, path)
+    atomic.write_text(path, json.dumps(result, indent=1) + "\n")
 
 
 def format_tune(result: dict) -> str:

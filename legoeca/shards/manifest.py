@@ -3,13 +3,13 @@
 from __future__ import annotations
 
 import json
-import os
 from dataclasses import asdict, dataclass, field
 from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 
+from .. import atomic
 from ..errors import UserError
-from .schema import MANIFEST, SCHEMA_VERSION, TEMP_SUFFIX
+from .schema import MANIFEST, SCHEMA_VERSION
 
 
 def legoeca_version() -> str:
@@ -73,10 +73,8 @@ class Manifest:
 
     def write(self, folder: Path) -> None:
         """Write `manifest.json` atomically (temporary file, then rename)."""
-        path = Path(folder) / MANIFEST
-        tmp = path.with_name(path.name + TEMP_SUFFIX)
-        tmp.write_text(json.dumps(self.to_dict(), indent=1, sort_keys=True) + "\n")
-        os.replace(tmp, path)
+        text = json.dumps(self.to_dict(), indent=1, sort_keys=True) + "\n"
+        atomic.write_text(Path(folder) / MANIFEST, text)
 
 
 def read_manifest(folder: Path) -> Manifest:

@@ -18,18 +18,14 @@ from pathlib import Path
 
 import h5py
 
+from .. import atomic
+from ..card import write_card
 from ..configdiff import differing_keys
 from ..errors import UserError
+from ..genconfig import content_config
 from .manifest import Manifest, ShardEntry, read_manifest
-from .schema import MANIFEST, SCHEMA_VERSION, TEMP_SUFFIX
+from .schema import MANIFEST, SCHEMA_VERSION
 from .validate import check_shard
-
-
-def _content(manifest: Manifest) -> dict:
-    """The part's config without the run-only settings (which may differ between parts)."""
-    from ..generate import GenerateConfig
-
-    return {k: v for k, v in manifest.config.items() if k not in GenerateConfig.RUN_ONLY}
 
 
 def _check_same_run(first: tuple[Path, Manifest], other: tuple[Path, Manifest]) -> None:
@@ -41,7 +37,7 @@ def _check_same_run(first: tuple[Path, Manifest], other: tuple[Path, Manifest]) 
         )
     if m.seed != m0.seed:
         raise UserError(f"{p} was made with seed {m.seed}, {p0} with seed {m0.seed}")
-    diff = differing_keys(_content(m0), _content(m))
+    diff = differing_keys(content_config(m0.config), content_config(m.config))
     if diff:
         raise UserError(f"{p} was made with another config than {p0} ({', '.join(diff)} differ)")
     if m.shards_total != m0.shards_total:
@@ -58,7 +54,7 @@ def _check_file_attrs(part: Path, entry: ShardEntry, manifest: Manifest) -> None
     with h5py.File(path, "r") as f:
         shard, seed = int(f.attrs["shard"]), int(f.attrs["seed"])
         config = json.loads(f.attrs["config"])
-    if shard != entry.index or seed != manifest.seed or config != _content(manifest):
+    if shard != entry.index or seed != manifest.seed or config != content_config(manifest.config):
         raise UserError(
             f"{path}: the file holds shard {shard} of seed {seed}, not shard {entry.index} of "
             f"this run (seed {manifest.seed}) with its config"
@@ -67,13 +63,12 @@ def _check_file_attrs(part: Path, entry: ShardEntry, manifest: Manifest) -> None
 
 def _place(src: Path, dst: Path) -> None:
     """Hard-link `src` at `dst` (a copy across filesystems), replacing `dst` atomically."""
-    tmp = dst.with_name(dst.name + TEMP_SUFFIX)
-    tmp.unlink(missing_ok=True)
-    try:
-        os.link(src, tmp)
-    except OSError:
-        shutil.copyfile(src, tmp)
-    os.replace(tmp, dst)
+    with atomic.writing(dst) as tmp:
+        tmp.unlink(missing_ok=True)
+        try:
+            os.link(src, tmp)
+        except OSError:
+            shutil.copyfile(src, tmp)
 
 
 def merge_parts(out: Path | str, parts: Sequence[Path | str]) -> Manifest:
@@ -129,7 +124,5 @@ def merge_parts(out: Path | str, parts: Sequence[Path | str]) -> Manifest:
         legoeca_version=first.legoeca_version,
     )
     merged.write(out)
-    from ..card import write_card
-
     write_card(out, merged)
     return merged

@@ -11,6 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .. import atomic
 from ..assembly import GRID_SHAPE, STATUSES, Placement, Pose
 from ..seeds import SPLITS as SPLITS
 
@@ -20,7 +21,7 @@ SCHEMA_VERSION = 2
 READABLE_VERSIONS = (1, 2)
 SHARD_PATTERN = "shard-{:05d}.h5"
 MANIFEST = "manifest.json"
-TEMP_SUFFIX = ".tmp"
+TEMP_SUFFIX = atomic.TEMP_SUFFIX  # a partial shard is shard-XXXXX.h5.tmp: a rerun removes it
 PACKED_OCCUPANCY = int(np.prod(GRID_SHAPE)) // 8  # bytes of one np.packbits'd 130³ grid
 GZIP_LEVEL = 4  # HDF5 deflate level for images and voxels (docs/SHARDS.md: measured)
 

@@ -8,17 +8,16 @@ creation-ordered links and attributes), so the same seed gives byte-identical sh
 from __future__ import annotations
 
 import hashlib
-import os
 from dataclasses import dataclass
 from pathlib import Path
 
 import h5py
 import numpy as np
 
+from .. import atomic
 from .schema import (
     GZIP_LEVEL,
     SCHEMA_VERSION,
-    TEMP_SUFFIX,
     ManualRecord,
     pose_row,
     status_code,
@@ -151,7 +150,7 @@ class ShardWriter:
 
     def __init__(self, path: Path, attrs: dict | None = None) -> None:
         self.path = Path(path)
-        self.tmp = self.path.with_name(self.path.name + TEMP_SUFFIX)
+        self.tmp = atomic.temp_path(self.path)  # a rerun removes it (docs/SHARDS.md)
         self.file = h5py.File(self.tmp, "w", libver=LIBVER, track_order=True)
         self.file.attrs["schema_version"] = SCHEMA_VERSION
         for k, v in (attrs or {}).items():
@@ -250,10 +249,8 @@ class ShardWriter:
         a["steps"] = self.rows["steps"]
         a["examples"] = self.rows["examples"]
         self.file.close()
-        with open(self.tmp, "rb+") as f:
-            os.fsync(f.fileno())
         digest = sha256_file(self.tmp)
-        os.replace(self.tmp, self.path)
+        atomic.commit(self.tmp, self.path, fsync=True)
         return ShardInfo(
             self.path.name, self.rows["manuals"], self.rows["steps"], self.rows["examples"], digest
         )

@@ -2,7 +2,7 @@
 
 `tests/data/assembler_poses.json` holds the poses the assembler gave (before the speed work of
 docs/ASSEMBLER.md, "Speed") for every step of two small manuals: one clean image and two noisy
-copies at the default noise per step, drawn the way `legoeca.generate` draws them and
+copies at the default noise per step, drawn the way `legoeca.manual_records` draws them and
 assembled in that order (so caches that span the copies of one step are exercised).
 Regenerate only for an intended change of the algorithm: `python tests/test_assembler_pinned.py`.
 """

@@ -11,7 +11,8 @@ from pathlib import Path
 
 import click
 
-from benchmark.config import DEFAULT_CPU_S, DEFAULT_MEMORY_GIB, DEFAULT_TRACK
+from benchmark.config import DEFAULT_CPU_S, DEFAULT_MEMORY_GIB
+from benchmark.tracks import DEFAULT_TRACK
 from benchmark.errors import BenchError
 from legoeca.clitools import (
     MANUALS,

@@ -3,23 +3,14 @@
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
 from benchmark.errors import BenchError
+from benchmark.tracks import DEFAULT_TRACK, get_track
 from legoeca.noise import NoiseConfig
 
 CORRECTOR_VIEWS = ("clean", "noisy")
-#: The default noise of the `eca` and `style` tracks, calibrated so that the assembler-alone
-#: row lands on the paper's MEPNet row (docs/BENCHMARK.md, "Calibration";
-#: `perf/calibrate_noise.py`); each track declares its own (`benchmark.tracks.Track.noise`).
-#: It is lower than the dataset's default on purpose: the two answer different questions.
-DEFAULT_NOISE = "gaussian:sigma=0/250,per=manual"
-#: The `unseen` track's noise, calibrated with its generator configuration on the paper's
-#: Synthetic-LEGO row (docs/BENCHMARK.md, "Tracks").
-UNSEEN_NOISE = "gaussian:sigma=45"
-DEFAULT_TRACK = "eca"  # the test setting of a run (benchmark.tracks)
 ISOLATIONS = ("sandbox", "in-process")
 #: The sealed corrector's limits (docs/SEAL.md, "Limits"): its data memory (heap and private
 #: writable mappings, RLIMIT_DATA; CUDA's address-space reservations do not count, so a GPU
@@ -66,8 +57,6 @@ class BenchConfig:
             raise BenchError(f"isolation {self.isolation!r} is not one of {', '.join(ISOLATIONS)}")
         if self.workers < 1:
             raise BenchError(f"workers must be at least 1, got {self.workers}")
-        from benchmark.tracks import get_track
-
         track = get_track(self.track)  # a one-line error naming the known tracks
         if self.noise is None:
             object.__setattr__(self, "noise", track.noise)
@@ -76,24 +65,3 @@ class BenchConfig:
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
 
-
-def manual_noises(noise: str, run_seed: int, manual_seeds: Sequence[int]) -> list[NoiseConfig]:
-    """The noise of each of a run's manuals, in the order given (docs/BENCHMARK.md, "Protocol").
-
-    Sigma drawn per step: ``noise`` itself for every manual. ``per=manual``: one sigma per
-    manual, *stratified* over the run: each manual draws two uniforms from
-    :func:`legoeca.seeds.bench_sigma_rng`; the first ranks the manuals, and rank r of n takes
-    the quantile (r + second) / n of the sigma distribution. So every level (or every n-th of
-    the range) gets its share of the manuals to within one, not a binomial share, and the
-    draw depends on the set of manuals and the run seed, not on their order.
-    """
-    from legoeca.seeds import bench_sigma_rng
-
-    config = NoiseConfig.parse(noise)
-    if config.per == "step":
-        return [config] * len(manual_seeds)
-    draws = {s: bench_sigma_rng(run_seed, s).random(2) for s in manual_seeds}
-    ranked = sorted(set(manual_seeds), key=lambda s: (draws[s][0], s))
-    n = len(ranked)
-    fixed = {s: config.at_quantile((r + draws[s][1]) / n) for r, s in enumerate(ranked)}
-    return [fixed[s] for s in manual_seeds]

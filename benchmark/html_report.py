@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from benchmark.config import DEFAULT_TRACK
+from benchmark.tracks import DEFAULT_TRACK
 from benchmark.errors import BenchError
 from benchmark.metrics import STATUSES, confusion, read_per_part
 from benchmark.report import STATUS_LABELS, TABLE_COLUMNS, atomic_write

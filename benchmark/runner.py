@@ -12,12 +12,12 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from benchmark.config import BenchConfig, manual_noises
+from benchmark.config import BenchConfig
 from benchmark.correctors.base import Corrector
 from benchmark.errors import BenchError
 from benchmark.metrics import PER_PART_COLUMNS, score_setwise
 from benchmark.registry import open_built_corrector
-from benchmark.setwise import ManualResult, run_manual
+from benchmark.setwise import ManualResult, manual_noises, run_manual
 from benchmark.sources import manual_id
 from legoeca.manual import Manual
 from legoeca.noise import NoiseConfig

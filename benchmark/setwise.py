@@ -16,7 +16,8 @@ steps in order:
 
 The manual image of step k is the clean render of the ground-truth model after step k (that
 is the manual), in the drawing style of the run's track (:mod:`benchmark.tracks`); the noisy
-copy is drawn once per (run seed, manual, step), so all chains see the same noisy image.
+copy is drawn once per (run seed, manual, step), so all chains see the same noisy image, at
+the manual's noise (:func:`manual_noises`, drawn over the run's manuals before any is run).
 Poses go into a history as they are, unchecked (``Assembly.add(check=False)``): what was
 answered is what the shape becomes; whether each corrected pose was a valid placement on the
 corrected history is recorded (``cor_valid``). Each chain's poses are matched to the ground
@@ -30,6 +31,7 @@ gets it only through the documented oracle channel (``correct_with_truth``).
 from __future__ import annotations
 
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -46,7 +48,7 @@ from legoeca.labels import Label, match_and_label
 from legoeca.manual import Manual
 from legoeca.noise import NoiseConfig, apply_noise
 from legoeca.plugins import name_of
-from legoeca.seeds import bench_noise_rng, cd_sampling_seed, corrector_seed
+from legoeca.seeds import bench_noise_rng, bench_sigma_rng, cd_sampling_seed, corrector_seed
 from legoeca.step import Prediction, assemble, listed_parts
 from legoeca.tools import Tools
 
@@ -65,11 +67,31 @@ class ManualResult:
     noise_sigma: float | None  # the sigma of every step's noise; None when drawn per step
 
 
+def manual_noises(noise: str, run_seed: int, manual_seeds: Sequence[int]) -> list[NoiseConfig]:
+    """The noise of each of a run's manuals, in the order given (docs/BENCHMARK.md, "Protocol").
+
+    Sigma drawn per step: ``noise`` itself for every manual. ``per=manual``: one sigma per
+    manual, *stratified* over the run: each manual draws two uniforms from
+    :func:`legoeca.seeds.bench_sigma_rng`; the first ranks the manuals, and rank r of n takes
+    the quantile (r + second) / n of the sigma distribution. So every level (or every n-th of
+    the range) gets its share of the manuals to within one, not a binomial share, and the
+    draw depends on the set of manuals and the run seed, not on their order.
+    """
+    config = NoiseConfig.parse(noise)
+    if config.per == "step":
+        return [config] * len(manual_seeds)
+    draws = {s: bench_sigma_rng(run_seed, s).random(2) for s in manual_seeds}
+    ranked = sorted(set(manual_seeds), key=lambda s: (draws[s][0], s))
+    n = len(ranked)
+    fixed = {s: config.at_quantile((r + draws[s][1]) / n) for r, s in enumerate(ranked)}
+    return [fixed[s] for s in manual_seeds]
+
+
 def run_manual(
     manual: Manual, config: BenchConfig, tools: Tools, corrector: Any, noise: NoiseConfig
 ) -> ManualResult:
     """Walk one manual's steps through every chain; return its rows and Chamfer distances.
-    ``noise`` is the manual's own (``benchmark.config.manual_noises``: under ``per=manual``
+    ``noise`` is the manual's own (:func:`manual_noises`: under ``per=manual``
     its sigma is fixed for every step)."""
     from legoeca.scene import step_images
 

@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from benchmark.config import manual_noises
+from benchmark.setwise import manual_noises
 from legoeca.assembly import Placement, Pose
 from legoeca.manual import Manual
 from legoeca.noise import NoiseConfig
@@ -151,7 +151,7 @@ def step_frames(
     """Per step of one manual: the full-size manual image, noisy copy, assembler's and
     corrected renders, and the boxes of the step's parts on the manual, assembler and
     corrected pictures (``rows``: the manual's per_part.csv rows; ``config``: results.json's;
-    ``noise``: the manual's, ``benchmark.config.manual_noises`` over the run's manuals).
+    ``noise``: the manual's, ``benchmark.setwise.manual_noises`` over the run's manuals).
 
     The renderer is sized like the run's images. Renders use ``reuse=True``, as the run does:
     a scene drawn twice (the assembler's shape equal to the truth, identity's corrected shape

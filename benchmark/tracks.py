@@ -11,11 +11,20 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass, field
 
-from benchmark.config import DEFAULT_NOISE, DEFAULT_TRACK, UNSEEN_NOISE
 from benchmark.errors import BenchError
 from legoeca.manual import Manual, ManualConfig
 from legoeca.render.styles import Style, get_style
 from legoeca.seeds import BENCH_SEED_BASE, UNSEEN_SEED_BASE
+
+DEFAULT_TRACK = "eca"  # the test setting of a run when none is named
+#: The default noise of the `eca` and `style` tracks, calibrated so that the assembler-alone
+#: row lands on the paper's MEPNet row (docs/BENCHMARK.md, "Calibration";
+#: `perf/calibrate_noise.py`); each track declares its own (:attr:`Track.noise`).
+#: It is lower than the dataset's default on purpose: the two answer different questions.
+DEFAULT_NOISE = "gaussian:sigma=0/250,per=manual"
+#: The `unseen` track's noise, calibrated with its generator configuration on the paper's
+#: Synthetic-LEGO row (docs/BENCHMARK.md, "Tracks").
+UNSEEN_NOISE = "gaussian:sigma=45"
 
 #: The `unseen` track's generator configuration: no dataset default uses any of these values
 #: (docs/BENCHMARK.md, "Tracks"; calibrated there on development seeds). Every kind about

@@ -158,7 +158,7 @@ class NoiseConfig:
 
     def at_quantile(self, q: float) -> NoiseConfig:
         """The config fixed at the sigma of quantile `q` in [0, 1) of this distribution (the
-        benchmark's stratified per-manual draw, benchmark.config.manual_noises)."""
+        benchmark's stratified per-manual draw, benchmark.setwise.manual_noises)."""
         if self.levels is not None:
             return self.fixed(self.levels[min(int(q * len(self.levels)), len(self.levels) - 1)])
         return self.fixed(self.sigma_min + (self.sigma_max - self.sigma_min) * q)

@@ -22,10 +22,10 @@ import time
 import types
 from pathlib import Path
 
-from benchmark.config import BenchConfig, manual_noises
+from benchmark.config import BenchConfig
 from benchmark.correctors.base import CorrectorEnv, StepView
 from benchmark.correctors.render_compare import RenderCompareCorrector
-from benchmark.setwise import run_manual
+from benchmark.setwise import manual_noises, run_manual
 from benchmark.sources import generated_manuals
 from legoeca.manual import ManualConfig
 from legoeca.tools import open_tools

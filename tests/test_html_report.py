@@ -16,10 +16,11 @@ from click.testing import CliRunner
 
 from benchmark.browser import find_chromium, load_page
 from benchmark.cli import main
-from benchmark.config import BenchConfig, manual_noises
+from benchmark.config import BenchConfig
 from benchmark.html_report import REPORT
 from benchmark.metrics import confusion, read_per_part
 from benchmark.runner import run_benchmark, run_metrics
+from benchmark.setwise import manual_noises
 from benchmark.sources import generated_manuals, manual_id
 from benchmark.steps import INDEX, STEPS_DIR, step_file, step_frames
 from legoeca.manual import ManualConfig

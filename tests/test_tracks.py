@@ -13,11 +13,12 @@ from click.testing import CliRunner
 from test_bench_cli import TINY_RUN
 
 from benchmark.cli import main
-from benchmark.config import DEFAULT_NOISE, UNSEEN_NOISE, BenchConfig, manual_noises
+from benchmark.config import BenchConfig
 from benchmark.errors import BenchError
 from benchmark.html_report import run_manuals
 from benchmark.runner import results_table, run_benchmark
-from benchmark.tracks import TRACKS, UNSEEN_CONFIG, get_track
+from benchmark.setwise import manual_noises
+from benchmark.tracks import DEFAULT_NOISE, TRACKS, UNSEEN_CONFIG, UNSEEN_NOISE, get_track
 from legoeca.manual import KIND_WEIGHTS, Manual, ManualConfig, generate_manual
 from legoeca.noise import NoiseConfig
 from legoeca.parts import default_catalog

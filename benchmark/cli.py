@@ -12,8 +12,8 @@ from pathlib import Path
 import click
 
 from benchmark.config import DEFAULT_CPU_S, DEFAULT_MEMORY_GIB
-from benchmark.tracks import DEFAULT_TRACK
 from benchmark.errors import BenchError
+from benchmark.tracks import DEFAULT_TRACK
 from legoeca.clitools import (
     MANUALS,
     SEED,

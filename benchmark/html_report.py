@@ -22,11 +22,11 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from benchmark.tracks import DEFAULT_TRACK
 from benchmark.errors import BenchError
 from benchmark.metrics import STATUSES, confusion, read_per_part
 from benchmark.report import STATUS_LABELS, TABLE_COLUMNS, atomic_write
 from benchmark.steps import KINDS, STEPS_DIR, ensure_step_pictures
+from benchmark.tracks import DEFAULT_TRACK
 
 REPORT = "report.html"
 #: the settings that make a benchmark track: runs compared side by side must share them

@@ -2,8 +2,9 @@
 
 Specs are resolved by :mod:`legoeca.plugins` (built-in name, ``module:attr``, entry points in
 the group ``legoeca.correctors``), with the one calling convention ``factory(env)`` shared
-with assemblers; :func:`build_corrector` builds one (in the harness, or in the sandbox's
-process), and a run gets its corrector from :func:`benchmark.runner.open_corrector`.
+with assemblers; :func:`open_built_corrector` builds one on a renderer of its own (in the
+harness, or in the sandbox's child, :mod:`benchmark.sandbox_child`), and a run gets its
+corrector from :func:`benchmark.runner.open_corrector`.
 """
 
 from __future__ import annotations
@@ -63,8 +64,13 @@ def corrector_options(spec: str, given: dict[str, str]) -> dict:
 
 def build_corrector(spec: Any, env: CorrectorEnv) -> Corrector:
     """Resolve a corrector spec (or take a factory or instance), build it with ``factory(env)``
-    and check it has what the protocol needs: a ``name`` and known ``needs``."""
-    corrector = plugins.build(CORRECTORS, spec, env)
+    and check it has what the protocol needs (:func:`checked`)."""
+    return checked(plugins.build(CORRECTORS, spec, env), spec)
+
+
+def checked(corrector: Any, spec: Any) -> Corrector:
+    """``corrector`` (built from ``spec``) if it has what the protocol needs: a ``name`` and
+    known ``needs``; a one-line BenchError otherwise."""
     label = spec if isinstance(spec, str) else plugins.name_of(corrector)
     if not isinstance(getattr(corrector, "name", None), str):
         raise BenchError(f"corrector {label!r} has no name")
@@ -87,12 +93,12 @@ def open_built_corrector(
 ) -> Iterator[tuple[Corrector, Any]]:
     """A corrector built here on a renderer of its own (one that never drew the ground
     truth) and the catalog it was given; both closed after. The sandbox's child and the
-    in-process run build it this one way."""
-    from legoeca.parts import default_catalog
-    from legoeca.tools import closing, open_renderer
+    in-process run build it this one way: resolved and built by
+    :func:`legoeca.tools.open_plugin`, then :func:`checked`."""
+    from legoeca.tools import open_plugin
 
-    with open_renderer(image_size, backend, renderer_factory) as renderer:
-        catalog = default_catalog()
-        env = CorrectorEnv(renderer, catalog, image_size, dict(options))
-        with closing(build_corrector(spec, env)) as corrector:
-            yield corrector, catalog
+    with open_plugin(CORRECTORS, spec, image_size, options, backend, renderer_factory) as (
+        corrector,
+        env,
+    ):
+        yield checked(corrector, spec), env.catalog

@@ -32,11 +32,13 @@ def open_corrector(
     hidden_paths: Sequence[Path | str] = (),
     renderer_factory: RendererFactory | None = None,
 ) -> Iterator[Corrector]:
-    """The ONE place a run's corrector is made. By default it runs in a sealed process of
-    its own (:class:`benchmark.sandbox.SandboxedCorrector`, ``hidden_paths`` covered): it
-    never holds the ground truth the harness keeps, and gets the oracle's truth only through
-    ``correct_with_truth``. ``isolation="in-process"`` (tests, debugging) builds it here,
-    with a renderer of its own that never drew the ground truth."""
+    """The ONE place a run's corrector is made, on one straight path each way. By default it
+    runs in a sealed process of its own (:class:`benchmark.sandbox.SandboxedCorrector`,
+    ``hidden_paths`` covered), whose child (:mod:`benchmark.sandbox_child`) builds it with
+    :func:`benchmark.registry.open_built_corrector`: it never holds the ground truth the
+    harness keeps, and gets the oracle's truth only through ``correct_with_truth``.
+    ``isolation="in-process"`` (tests, debugging) builds it here the same way, with a
+    renderer of its own that never drew the ground truth."""
     if config.isolation == "sandbox":
         from benchmark.sandbox import SandboxedCorrector
 

@@ -10,7 +10,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from .parts import Catalog, default_catalog
-from .plugins import ASSEMBLERS, PluginEnv, build
+from .plugins import ASSEMBLERS, Kind, PluginEnv, build
 
 
 @dataclass
@@ -58,6 +58,25 @@ def open_renderer(
 
 
 @contextlib.contextmanager
+def open_plugin(
+    kind: Kind,
+    spec: Any,
+    image_size: int,
+    options: Mapping[str, Any] | None = None,
+    backend: str | None = None,
+    renderer_factory: Callable[[int], Any] | None = None,
+) -> Iterator[tuple[Any, PluginEnv]]:
+    """A plug-in of ``kind`` (a spec, factory or instance, see :mod:`legoeca.plugins`) built
+    with ``factory(env)`` on a renderer of its own of ``image_size`` pixels, the default
+    catalog and its checked ``options``; yields it and its env, both closed after, the
+    plug-in first. The one way an assembler or a corrector is built on its renderer."""
+    with open_renderer(image_size, backend, renderer_factory) as renderer:
+        env = PluginEnv(renderer, default_catalog(), image_size, dict(options or {}))
+        with closing(build(kind, spec, env)) as built:
+            yield built, env
+
+
+@contextlib.contextmanager
 def open_tools(
     image_size: int,
     assembler: Any = "default",
@@ -68,8 +87,8 @@ def open_tools(
     """A renderer of ``image_size`` pixels and the assembler built on it (a spec, factory or
     instance, see :mod:`legoeca.plugins`, with its checked ``options``); both closed after,
     the assembler first."""
-    with open_renderer(image_size, backend, renderer_factory) as renderer:
-        catalog = default_catalog()
-        env = PluginEnv(renderer, catalog, image_size, dict(options or {}))
-        with closing(build(ASSEMBLERS, assembler, env)) as built:
-            yield Tools(catalog, renderer, built, image_size)
+    with open_plugin(ASSEMBLERS, assembler, image_size, options, backend, renderer_factory) as (
+        built,
+        env,
+    ):
+        yield Tools(env.catalog, env.renderer, built, image_size)

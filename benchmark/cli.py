@@ -1,7 +1,10 @@
 """`legoeca-bench …`: score a corrector on setwise sequential assembly (run, list, score).
 
-Each command is a thin wrapper over :mod:`benchmark.runner`, :mod:`benchmark.metrics` and
-:mod:`benchmark.report`. User mistakes print one line ``Error: …`` and exit with status 2.
+Each command is a thin wrapper: the manuals a run is given are chosen by
+:class:`benchmark.runfolder.ManualSource`, run by :mod:`benchmark.runner`, written by
+:func:`benchmark.report.write_run` and shown by :mod:`benchmark.html_report`; ``score`` and
+``report`` read a run folder back through :mod:`benchmark.runfolder`. User mistakes print one
+line ``Error: …`` and exit with status 2.
 """
 
 from __future__ import annotations
@@ -225,9 +228,11 @@ def run(
     """Run corrector MODEL (a name from `list`, or module:attr) on the test manuals; its own
     options as -o KEY=VALUE."""
     from benchmark.config import BenchConfig
+    from benchmark.html_report import report_runs
     from benchmark.registry import ASSEMBLERS, corrector_options
+    from benchmark.report import write_run
+    from benchmark.runfolder import REPORT, STEPS, ManualSource
     from benchmark.runner import run_benchmark
-    from benchmark.sources import dataset_manuals
     from benchmark.tracks import get_track
     from legoeca.executors import ExecutorConfig, TaskFailed
     from legoeca.plugins import find, parse_pairs
@@ -237,8 +242,7 @@ def run(
     options = corrector_options(model, parse_pairs(plugin_options, BenchError))
     find(ASSEMBLERS, assembler)
     pool = ExecutorConfig(executor, workers, scheduler)
-    if data is not None and n_manuals is not None:
-        raise BenchError("give either --data DIR or --manuals N, not both")
+    source = ManualSource.choose(chosen, data, split, limit, n_manuals, min_steps, max_steps)
     config = BenchConfig(
         corrector=model,
         assembler=assembler,
@@ -254,24 +258,7 @@ def run(
         cpu_limit_s=cpu_limit,
         corrector_options=options,
     )
-    if data is not None:
-        if not chosen.datasets:
-            raise BenchError(f"--track {track} generates its own manuals; --data does not apply")
-        if min_steps is not None or max_steps is not None:
-            raise BenchError("--min-steps/--max-steps apply to generated manuals only")
-        manuals = dataset_manuals(str(data), split, limit)
-        source = {"data": str(data), "split": split, "limit": limit}
-    else:
-        if limit is not None:
-            raise BenchError("--limit applies to --data only (use --manuals N)")
-        n = 150 if n_manuals is None else n_manuals
-        mcfg = chosen.generator_config(min_steps, max_steps)
-        manuals = chosen.generated(n, seed, mcfg)
-        source = {
-            "generated": n,
-            "manual_seed_from": manuals[0].seed,
-            "manual_config": {"min_steps": mcfg.min_steps, "max_steps": mcfg.max_steps},
-        }
+    manuals = source.manuals(chosen, seed)
     out = out if out is not None else Path("bench-out") / model.replace(":", "_")
     out.mkdir(parents=True, exist_ok=True)
     hidden = [p for p in (data, out) if p is not None]  # covered in the corrector's sandbox
@@ -282,11 +269,9 @@ def run(
     except TaskFailed as exc:
         click.echo(f"Error: {exc}", err=True)
         sys.exit(1)
-    click.echo(write_run_outputs(out, results, manuals, config, source, pictures))
-    from benchmark.html_report import REPORT, report_runs
-
+    click.echo(write_run(out, results, manuals, config, source, pictures))
     page = report_runs([out], out / REPORT, lambda: manuals, workers, progress)
-    click.echo(f"wrote {page} (open it in a browser; the step pictures are in {out}/steps)")
+    click.echo(f"wrote {page} (open it in a browser; the step pictures are in {out}/{STEPS})")
 
 
 @main.command()
@@ -355,14 +340,15 @@ def _say(msg: str) -> None:
 def score(per_part: Path) -> None:
     """Recompute every metric except CD from a per_part.csv and print the table."""
     from benchmark.metrics import read_per_part, score_setwise
-    from benchmark.report import format_table
+    from benchmark.report import format_table, table_title
+    from benchmark.runfolder import run_names
 
     df = read_per_part(per_part)
     try:
         metrics = score_setwise(df)
     except ValueError as exc:
         raise BenchError(f"{per_part}: {exc}") from None
-    name, track = _run_names(per_part.parent / "results.json")
+    name, track = run_names(per_part.parent)
     click.echo(format_table(metrics, table_title(name, df, track), name))
 
 
@@ -387,107 +373,11 @@ def score(per_part: Path) -> None:
 @user_errors
 def report(runs: tuple[Path, ...], out: Path | None, workers: int, progress: bool) -> None:
     """Write the HTML report of run folder RUN, or of several runs side by side."""
-    from benchmark.html_report import REPORT, report_runs
+    from benchmark.html_report import report_runs
+    from benchmark.runfolder import REPORT
 
     if out is None:
         if len(runs) > 1:
             raise BenchError("give --out FILE.html to compare several runs")
         out = runs[0] / REPORT
     click.echo(f"wrote {report_runs(list(runs), out, workers=workers, progress=progress)}")
-
-
-def _run_names(results_json: Path) -> tuple[str, str]:
-    """The corrector and the track named in a results.json beside the CSV, else a generic
-    label and the default track (a run from before tracks was on ``eca``)."""
-    import json
-
-    try:
-        cfg = json.loads(results_json.read_text())["config"]
-        return str(cfg["corrector"]), str(cfg.get("track", DEFAULT_TRACK))
-    except (OSError, ValueError, KeyError, TypeError):
-        return "corrector", DEFAULT_TRACK
-
-
-def table_title(name: str, df, track: str = DEFAULT_TRACK) -> str:
-    """The title line of the Table 1 printout (the same online and offline)."""
-    return (
-        f"legoeca-bench: {name} on track {track}, {df['manual'].nunique()} manuals, "
-        f"{df.groupby(['manual', 'step']).ngroups} steps, {len(df)} parts"
-    )
-
-
-def write_run_outputs(
-    out: Path, results: list, manuals: list, config, source: dict, pictures: int
-) -> str:
-    """Write results.json, per_part.csv, per_manual.csv, confusion.png and the step pictures
-    into `out`; return the text to print (the Table 1 table and where things went)."""
-    from benchmark.metrics import METRICS_VERSION, confusion, invalid_corrected_share
-    from benchmark.report import (
-        collect_versions,
-        format_table,
-        git_describe,
-        per_manual_table,
-        plot_confusion,
-        write_results_json,
-    )
-    from benchmark.runner import run_metrics
-    from benchmark.sources import manual_id, with_image_size
-
-    out.mkdir(parents=True, exist_ok=True)
-    df, metrics = run_metrics(results)
-    gt_used = any(r.ground_truth_used for r in results)
-    cfg = {
-        **config.to_dict(),
-        "source": source,
-        "ground_truth_used": gt_used,
-        "corrector_isolation": sorted({r.isolation for r in results}),
-        "invalid_corrected_share": invalid_corrected_share(df),
-        "manuals": len(results),
-        "steps": int(df.groupby(["manual", "step"]).ngroups),
-        "parts": len(df),
-        "cd_averaging": "mean over manuals",
-        "assembler_row": "assembler-alone setwise chain (nobody corrects)",
-    }
-    write_results_json(
-        out / "results.json",
-        metrics,
-        cfg,
-        config.seed,
-        collect_versions(),
-        git_describe(),
-        METRICS_VERSION,
-    )
-    df.to_csv(out / "per_part.csv", index=False)
-    per_manual = per_manual_table(df)
-    by_id = {r.manual: r for r in results}
-    per_manual["asm_cd"] = [by_id[m].cd["assembler"] for m in per_manual["manual"]]
-    per_manual["cor_cd"] = [by_id[m].cd["corrected"] for m in per_manual["manual"]]
-    per_manual["cpu_seconds"] = [by_id[m].cpu_seconds for m in per_manual["manual"]]
-    if any(r.noise_sigma is not None for r in results):  # one sigma per manual (or per run)
-        per_manual["noise_sigma"] = [by_id[m].noise_sigma for m in per_manual["manual"]]
-    per_manual.to_csv(out / "per_manual.csv", index=False, float_format="%.6f")
-    plot_confusion(
-        confusion(df),
-        out / "confusion.png",
-        f"Status confusion: {config.corrector} on {len(results)} manuals",
-    )
-    drawn = []
-    if pictures:
-        from benchmark.pictures import draw_pictures
-        from legoeca.render.renderer import Renderer
-
-        sized = {manual_id(m): with_image_size(m, config.image_size) for m in manuals}
-        with Renderer(config.image_size, config.image_size) as renderer:
-            drawn = draw_pictures(df, sized, renderer, out / "pictures", pictures)
-    title = table_title(config.corrector, df, config.track)
-    lines = [format_table(metrics, title, config.corrector)]
-    if gt_used:
-        lines.append(
-            "NOTE: this corrector read the ground truth (oracle channel): an upper "
-            "bound, not a result."
-        )
-    lines.append(
-        f"wrote {out}/results.json, per_part.csv, per_manual.csv, confusion.png"
-        + (f" and {len(drawn)} pictures in {out}/pictures" if drawn else "")
-    )
-    return "\n".join(lines)

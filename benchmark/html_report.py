@@ -1,12 +1,13 @@
 """The HTML report of one or several benchmark runs (docs/BENCHMARK.md, "Report").
 
-One static page, built only from each run folder's own files (results.json, per_part.csv,
-per_manual.csv and the step thumbnails of :mod:`benchmark.steps`): Table 1, the confusion
-matrix, the sortable per-manual table and every step, browsable and filtered, with each part's
-status before and after correction marked on the pictures. CSS and JavaScript are inline, the
-thumbnails are files beside the page loaded lazily, and nothing is fetched from a network, so
-the page opens offline. Several runs are compared side by side only when they ran on the same
-manuals with the same seed and the same track (:func:`check_comparable`).
+One static page, built only from each run folder's own files (read and checked by
+:mod:`benchmark.runfolder`: results.json, per_part.csv, per_manual.csv, and the step
+thumbnails of :mod:`benchmark.steps`): Table 1, the confusion matrix, the sortable per-manual
+table and every step, browsable and filtered, with each part's status before and after
+correction marked on the pictures. CSS and JavaScript are inline, the thumbnails are files
+beside the page loaded lazily, and nothing is fetched from a network, so the page opens
+offline. Several runs are compared side by side only when they ran on the same manuals with
+the same seed and the same track (:func:`benchmark.runfolder.check_comparable`).
 """
 
 from __future__ import annotations
@@ -16,89 +17,19 @@ import json
 import os
 import urllib.parse
 from collections.abc import Callable
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
 from benchmark.errors import BenchError
-from benchmark.metrics import STATUSES, confusion, read_per_part
+from benchmark.metrics import STATUSES, confusion
 from benchmark.report import STATUS_LABELS, TABLE_COLUMNS, atomic_write
-from benchmark.steps import KINDS, STEPS_DIR, ensure_step_pictures
-from benchmark.tracks import DEFAULT_TRACK
+from benchmark.runfolder import STEPS, Run, load_runs, run_manuals, setting
+from benchmark.steps import KINDS, ensure_step_pictures
 
-REPORT = "report.html"
-#: the settings that make a benchmark track: runs compared side by side must share them
-TRACK_KEYS: tuple[str, ...] = (
-    "track",
-    "assembler",
-    "noise",
-    "corrector_view",
-    "image_size",
-    "points_per_part",
-)
 STEPS_PER_PAGE = 25
 _CODES = {"correct": "c", "position": "p", "rotation": "r", "both": "b"}
-
-
-@dataclass
-class Run:
-    """One run folder as the report reads it."""
-
-    folder: Path
-    label: str
-    results: dict
-    per_part: pd.DataFrame
-    per_manual: pd.DataFrame
-    index: dict  # RUN/steps/steps.json
-
-    @property
-    def config(self) -> dict:
-        return self.results["config"]
-
-
-def _read_json(path: Path) -> dict:
-    try:
-        data = json.loads(path.read_text())
-    except FileNotFoundError:
-        raise BenchError(f"{path}: file not found (not a legoeca-bench run folder?)") from None
-    except (OSError, ValueError) as exc:
-        raise BenchError(f"{path}: unreadable ({exc})") from None
-    if not isinstance(data, dict) or not {"metrics", "config"} <= set(data):
-        raise BenchError(f"{path}: not a legoeca-bench results.json (no metrics/config)")
-    return data
-
-
-def run_manuals(results: dict) -> list:
-    """The manuals a run was made on, rebuilt from its results.json (generated from the seed, or
-    read again from the dataset it names)."""
-    from benchmark.sources import dataset_manuals
-    from benchmark.tracks import track_of
-
-    cfg = results["config"]
-    source = cfg.get("source", {})
-    if "generated" in source:
-        mc = source.get("manual_config", {})
-        track = track_of(cfg)
-        mcfg = track.generator_config(mc.get("min_steps"), mc.get("max_steps"))
-        return track.generated(int(source["generated"]), int(cfg["seed"]), mcfg)
-    if "data" in source:
-        return dataset_manuals(str(source["data"]), str(source["split"]), source.get("limit"))
-    raise BenchError(f"results.json config.source {source!r}: neither generated nor data")
-
-
-def load_run(folder: Path | str) -> Run:
-    """Read a run folder's results.json, per_part.csv and per_manual.csv (no pictures yet)."""
-    folder = Path(folder)
-    results = _read_json(folder / "results.json")
-    df = read_per_part(folder / "per_part.csv")
-    try:
-        per_manual = pd.read_csv(folder / "per_manual.csv", dtype={"manual": str})
-    except (OSError, pd.errors.ParserError, pd.errors.EmptyDataError) as exc:
-        raise BenchError(f"{folder / 'per_manual.csv'}: unreadable ({exc})") from None
-    label = f"{results['config'].get('corrector', 'corrector')} ({folder.resolve().name})"
-    return Run(folder, label, results, df, per_manual, {})
 
 
 def with_pictures(
@@ -112,7 +43,7 @@ def with_pictures(
     run.index = ensure_step_pictures(
         run.folder,
         run.per_part,
-        manuals_of or (lambda: run_manuals(run.results)),
+        manuals_of or (lambda: run_manuals(run.config)),
         run.config,
         workers,
         progress,
@@ -129,64 +60,12 @@ def report_runs(
 ) -> Path:
     """Read the run folders, refuse runs that cannot be compared (before drawing anything),
     draw what pictures are missing and write the page at ``out``."""
-    if not folders:
-        raise BenchError("report needs at least one run folder")
-    runs = [load_run(f) for f in folders]
-    _unique_labels(runs)
-    check_comparable(runs)
+    runs = load_runs(folders)
     for run in runs:
         with_pictures(run, manuals_of, workers, progress)
     out = Path(out)
     atomic_write(out, build_page(runs, out))
     return out
-
-
-def _unique_labels(runs: list[Run]) -> None:
-    """Number the labels of runs that would otherwise share one."""
-    labels = [r.label for r in runs]
-    for i, run in enumerate(runs):
-        if labels.count(run.label) > 1:
-            run.label = f"{run.label} #{i + 1}"
-
-
-def check_comparable(runs: list[Run]) -> None:
-    """BenchError, one line naming the first difference, unless every run was made on the same
-    manuals (source and the manual/step/part rows of per_part.csv), seed and track."""
-    first = runs[0]
-
-    def differ(what: str, a: object, b: object, run: Run) -> BenchError:
-        return BenchError(
-            f"runs differ in {what}: {first.folder} has {a!r}, {run.folder} has {b!r}; "
-            "only runs on the same manuals, seed and track are compared"
-        )
-
-    keys = ["manual", "step", "part", "part_id"]
-    rows0 = first.per_part[keys].sort_values(keys).to_numpy().tolist()
-    for run in runs[1:]:
-        a, b = first.config.get("source"), run.config.get("source")
-        if a != b:
-            raise differ("manuals (config.source)", a, b, run)
-        m0, m1 = sorted(set(first.per_part["manual"])), sorted(set(run.per_part["manual"]))
-        if m0 != m1:
-            raise differ("manuals (per_part.csv)", _short(m0), _short(m1), run)
-        for key in ("seed", *TRACK_KEYS):
-            a, b = _setting(first.config, key), _setting(run.config, key)
-            if a != b:
-                raise differ(key, a, b, run)
-        if first.results.get("metrics_version") != run.results.get("metrics_version"):
-            a, b = first.results.get("metrics_version"), run.results.get("metrics_version")
-            raise differ("metrics_version", a, b, run)
-        if run.per_part[keys].sort_values(keys).to_numpy().tolist() != rows0:
-            raise differ("steps or parts (per_part.csv)", len(rows0), len(run.per_part), run)
-
-
-def _setting(config: dict, key: str):
-    """A run's setting ``key`` (a run from before tracks was on the default track)."""
-    return config.get(key, DEFAULT_TRACK if key == "track" else None)
-
-
-def _short(items: list[str]) -> str:
-    return ", ".join(items[:3]) + (f", … ({len(items)})" if len(items) > 3 else "")
 
 
 # --------------------------------------------------------------------------- the page
@@ -334,7 +213,7 @@ def steps_data(runs: list[Run], out_dir: Path) -> dict:
             )
         steps.append(entry)
     return {
-        "runs": [{"label": r.label, "dir": _href(r.folder / STEPS_DIR, out_dir)} for r in runs],
+        "runs": [{"label": r.label, "dir": _href(r.folder / STEPS, out_dir)} for r in runs],
         "files": KINDS,
         "thumb": runs[0].index["thumb"],
         "perPage": STEPS_PER_PAGE,
@@ -350,7 +229,7 @@ def _boxes(run: Run, manual: str, step: int, kind: str) -> list:
     per_manual = run.index["boxes"].get(str(manual))
     if per_manual is None or step >= len(per_manual):
         raise BenchError(
-            f"{run.folder / STEPS_DIR}: no pictures of manual {manual} step {step} "
+            f"{run.folder / STEPS}: no pictures of manual {manual} step {step} "
             "(delete the folder to draw it again)"
         )
     return per_manual[step][kind]
@@ -367,7 +246,7 @@ def _summary(runs: list[Run]) -> str:
     commit = (git.get("commit") or "unknown")[:12] + (" (dirty)" if git.get("dirty") else "")
     items = [
         f"{cfg.get('manuals')} manuals, {cfg.get('steps')} steps, {cfg.get('parts')} parts",
-        f"track {_setting(cfg, 'track')}",
+        f"track {setting(cfg, 'track')}",
         f"seed {cfg.get('seed')}",
         f"noise {cfg.get('noise')}",
         f"corrector view {cfg.get('corrector_view')}",

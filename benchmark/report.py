@@ -1,4 +1,5 @@
-"""Reports of legoeca-bench: the Table 1 text table, results.json, per-manual CSV, confusion PNG.
+"""Reports of legoeca-bench: the Table 1 text table, results.json, per-manual CSV, confusion PNG,
+and :func:`write_run`, which writes them all into a run's folder (:mod:`benchmark.runfolder`).
 
 Everything here formats what :mod:`benchmark.metrics` computed; nothing is scored here except
 the per-manual breakdown, which reuses the metric functions manual by manual.
@@ -26,6 +27,8 @@ from benchmark.metrics import (
     mtc,
     step_accuracy,
 )
+from benchmark.runfolder import CONFUSION, PER_MANUAL, PER_PART, PICTURES, RESULTS, ManualSource
+from benchmark.tracks import DEFAULT_TRACK
 
 METRIC_KEYS: tuple[str, ...] = ("component_acc", "step_acc", "mtc", "cr", "mpr", "cd")
 
@@ -81,6 +84,14 @@ def _cell(value: float | None, mult: float) -> str:
     if value is None or (isinstance(value, float) and math.isnan(value)):
         return "-"
     return f"{value * mult:.2f}"
+
+
+def table_title(name: str, df: pd.DataFrame, track: str = DEFAULT_TRACK) -> str:
+    """The title line of the Table 1 printout (the same online and offline)."""
+    return (
+        f"legoeca-bench: {name} on track {track}, {df['manual'].nunique()} manuals, "
+        f"{df.groupby(['manual', 'step']).ngroups} steps, {len(df)} parts"
+    )
 
 
 # --------------------------------------------------------------------------- results.json
@@ -318,3 +329,88 @@ def plot_confusion(
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, format="png", bbox_inches="tight", pad_inches=0.15)
+
+
+# --------------------------------------------------------------------------- a run's outputs
+
+
+def write_run(
+    out: Path,
+    results: list,
+    manuals: list,
+    config: Any,
+    source: ManualSource,
+    pictures: int,
+) -> str:
+    """Write results.json, per_part.csv, per_manual.csv, confusion.png and ``pictures`` step
+    pictures into the run folder ``out`` (``results``: the run's ManualResults, in the order
+    of ``manuals``; ``config``: its BenchConfig); return the text to print (the Table 1 table
+    and where things went)."""
+    from benchmark.metrics import METRICS_VERSION, confusion, invalid_corrected_share
+    from benchmark.runner import run_metrics
+
+    out.mkdir(parents=True, exist_ok=True)
+    df, metrics = run_metrics(results)
+    gt_used = any(r.ground_truth_used for r in results)
+    cfg = {
+        **config.to_dict(),
+        "source": source.to_record(manuals),
+        "ground_truth_used": gt_used,
+        "corrector_isolation": sorted({r.isolation for r in results}),
+        "invalid_corrected_share": invalid_corrected_share(df),
+        "manuals": len(results),
+        "steps": int(df.groupby(["manual", "step"]).ngroups),
+        "parts": len(df),
+        "cd_averaging": "mean over manuals",
+        "assembler_row": "assembler-alone setwise chain (nobody corrects)",
+    }
+    write_results_json(
+        out / RESULTS,
+        metrics,
+        cfg,
+        config.seed,
+        collect_versions(),
+        git_describe(),
+        METRICS_VERSION,
+    )
+    df.to_csv(out / PER_PART, index=False)
+    per_manual = per_manual_table(df)
+    by_id = {r.manual: r for r in results}
+    per_manual["asm_cd"] = [by_id[m].cd["assembler"] for m in per_manual["manual"]]
+    per_manual["cor_cd"] = [by_id[m].cd["corrected"] for m in per_manual["manual"]]
+    per_manual["cpu_seconds"] = [by_id[m].cpu_seconds for m in per_manual["manual"]]
+    if any(r.noise_sigma is not None for r in results):  # one sigma per manual (or per run)
+        per_manual["noise_sigma"] = [by_id[m].noise_sigma for m in per_manual["manual"]]
+    per_manual.to_csv(out / PER_MANUAL, index=False, float_format="%.6f")
+    plot_confusion(
+        confusion(df),
+        out / CONFUSION,
+        f"Status confusion: {config.corrector} on {len(results)} manuals",
+    )
+    drawn = _draw_pictures(out / PICTURES, df, manuals, config.image_size, pictures)
+    lines = [
+        format_table(metrics, table_title(config.corrector, df, config.track), config.corrector)
+    ]
+    if gt_used:
+        lines.append(
+            "NOTE: this corrector read the ground truth (oracle channel): an upper "
+            "bound, not a result."
+        )
+    lines.append(
+        f"wrote {out}/{RESULTS}, {PER_PART}, {PER_MANUAL}, {CONFUSION}"
+        + (f" and {len(drawn)} pictures in {out}/{PICTURES}" if drawn else "")
+    )
+    return "\n".join(lines)
+
+
+def _draw_pictures(folder: Path, df: pd.DataFrame, manuals: list, size: int, n: int) -> list:
+    """The figure-9-style pictures of up to ``n`` steps, drawn at the run's image size."""
+    if not n:
+        return []
+    from benchmark.pictures import draw_pictures
+    from benchmark.sources import manual_id, with_image_size
+    from legoeca.render.renderer import Renderer
+
+    sized = {manual_id(m): with_image_size(m, size) for m in manuals}
+    with Renderer(size, size) as renderer:
+        return draw_pictures(df, sized, renderer, folder, n)

@@ -23,13 +23,13 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from benchmark.runfolder import PER_PART, STEPS
 from benchmark.setwise import manual_noises
 from legoeca.assembly import Placement, Pose
 from legoeca.manual import Manual
 from legoeca.noise import NoiseConfig
 from legoeca.shards.writer import sha256_file
 
-STEPS_DIR = "steps"
 INDEX = "steps.json"
 THUMB = 256  # side of a thumbnail, pixels (at most the run's image size)
 INDEX_VERSION = 1
@@ -225,14 +225,14 @@ def _chunk_task(
 
 def read_index(run: Path) -> dict | None:
     """``RUN/steps/steps.json`` if it was drawn from the run's current per_part.csv."""
-    path = Path(run) / STEPS_DIR / INDEX
+    path = Path(run) / STEPS / INDEX
     try:
         index = json.loads(path.read_text())
     except (OSError, ValueError):
         return None
     if index.get("version") != INDEX_VERSION:
         return None
-    if index.get("per_part_sha256") != sha256_file(Path(run) / "per_part.csv"):
+    if index.get("per_part_sha256") != sha256_file(Path(run) / PER_PART):
         return None
     return index
 
@@ -256,7 +256,7 @@ def write_step_pictures(
     from benchmark.sources import manual_id
 
     run = Path(run)
-    final, tmp = run / STEPS_DIR, run / (STEPS_DIR + ".tmp")
+    final, tmp = run / STEPS, run / (STEPS + ".tmp")
     shutil.rmtree(tmp, ignore_errors=True)
     tmp.mkdir(parents=True)
     wanted = set(df["manual"].astype(str))
@@ -273,7 +273,7 @@ def write_step_pictures(
         bar.close()
     index = {
         "version": INDEX_VERSION,
-        "per_part_sha256": sha256_file(run / "per_part.csv"),
+        "per_part_sha256": sha256_file(run / PER_PART),
         "image_size": int(config["image_size"]),
         "thumb": thumb_size(config["image_size"]),
         "files": KINDS,

@@ -19,8 +19,9 @@ import time
 from pathlib import Path
 
 from benchmark.browser import find_chromium, load_page
-from benchmark.html_report import REPORT, load_run, report_runs, run_manuals
-from benchmark.steps import STEPS_DIR, write_step_pictures
+from benchmark.html_report import report_runs
+from benchmark.runfolder import REPORT, STEPS, load_run, run_manuals
+from benchmark.steps import write_step_pictures
 
 # tick "with a fix" and time the redraw (the change handler runs within the click)
 FILTER = """(function () {
@@ -67,14 +68,14 @@ def main() -> None:
     with tempfile.TemporaryDirectory(prefix="perf-report-") as tmp:
         src = args.run or tiny_run(Path(tmp))
         run = Path(tmp) / "copy"
-        shutil.copytree(src, run, ignore=shutil.ignore_patterns(STEPS_DIR, REPORT))
+        shutil.copytree(src, run, ignore=shutil.ignore_patterns(STEPS, REPORT))
         loaded = load_run(run)
-        manuals = run_manuals(loaded.results)
+        manuals = run_manuals(loaded.config)
         steps = loaded.per_part.groupby(["manual", "step"]).ngroups
         c0, w0 = time.process_time(), time.perf_counter()
         write_step_pictures(run, loaded.per_part, manuals, loaded.config, args.workers, False)
         cpu, wall = time.process_time() - c0, time.perf_counter() - w0
-        pictures = [p for p in (run / STEPS_DIR).rglob("*") if p.is_file()]
+        pictures = [p for p in (run / STEPS).rglob("*") if p.is_file()]
         t0 = time.perf_counter()
         page = report_runs([run], run / REPORT, progress=False)
         build = time.perf_counter() - t0

@@ -17,12 +17,12 @@ from click.testing import CliRunner
 from benchmark.browser import find_chromium, load_page
 from benchmark.cli import main
 from benchmark.config import BenchConfig
-from benchmark.html_report import REPORT
 from benchmark.metrics import confusion, read_per_part
+from benchmark.runfolder import REPORT, STEPS
 from benchmark.runner import run_benchmark, run_metrics
 from benchmark.setwise import manual_noises
 from benchmark.sources import generated_manuals, manual_id
-from benchmark.steps import INDEX, STEPS_DIR, step_file, step_frames
+from benchmark.steps import INDEX, step_file, step_frames
 from legoeca.manual import ManualConfig
 from legoeca.render import Renderer
 
@@ -110,16 +110,16 @@ def test_report_numbers_equal_results_json(runs):
 def test_every_step_has_its_pictures(runs):
     out = runs / "random"
     df = read_per_part(out / "per_part.csv")
-    index = json.loads((out / STEPS_DIR / INDEX).read_text())
+    index = json.loads((out / STEPS / INDEX).read_text())
     steps = df.groupby(["manual", "step"]).size()
     for (m, k), n in steps.items():
         for kind in ("manual", "noisy", "asm", "cor"):
-            assert (out / STEPS_DIR / step_file(m, k, kind)).is_file()
+            assert (out / STEPS / step_file(m, k, kind)).is_file()
         for kind in ("manual", "asm", "cor"):
             assert len(index["boxes"][m][k][kind]) == n
     data = json.loads(re.search(r'id="report-data">(.*?)</script>', (out / REPORT).read_text())[1])
     assert len(data["steps"]) == len(steps)
-    assert data["runs"][0]["dir"] == STEPS_DIR
+    assert data["runs"][0]["dir"] == STEPS
 
 
 class Recorder:
@@ -184,9 +184,7 @@ def test_two_runs_side_by_side(runs, tmp_path):
     assert [x["attrs"]["data-row"] for x in rows] == ["assembler", "corrected", "corrected"]
     data = json.loads(re.search(r'id="report-data">(.*?)</script>', text)[1])
     names = ("identity", "random")
-    assert all(
-        d["dir"].endswith(f"{n}/{STEPS_DIR}") for d, n in zip(data["runs"], names, strict=True)
-    )
+    assert all(d["dir"].endswith(f"{n}/{STEPS}") for d, n in zip(data["runs"], names, strict=True))
     assert all(len(s["runs"]) == 2 for s in data["steps"])
     assert 'data-filter="differ"' in text
 
@@ -218,14 +216,14 @@ def test_runs_on_other_manuals_seeds_or_tracks_are_refused(runs, tmp_path):
 def test_missing_pictures_are_drawn_again(runs, tmp_path):
     copy = tmp_path / "run"
     shutil.copytree(runs / "identity", copy)
-    shutil.rmtree(copy / STEPS_DIR)
+    shutil.rmtree(copy / STEPS)
     r = CliRunner().invoke(main, ["report", str(copy), "--no-progress"])
     assert r.exit_code == 0, r.output
-    for f in (runs / "identity" / STEPS_DIR).rglob("*"):
+    for f in (runs / "identity" / STEPS).rglob("*"):
         if f.is_file():
-            assert (
-                copy / STEPS_DIR / f.relative_to(runs / "identity" / STEPS_DIR)
-            ).read_bytes() == (f.read_bytes()), f.name
+            assert (copy / STEPS / f.relative_to(runs / "identity" / STEPS)).read_bytes() == (
+                f.read_bytes()
+            ), f.name
 
 
 @pytest.mark.skipif(

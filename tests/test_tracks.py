@@ -15,7 +15,7 @@ from test_bench_cli import TINY_RUN
 from benchmark.cli import main
 from benchmark.config import BenchConfig
 from benchmark.errors import BenchError
-from benchmark.html_report import run_manuals
+from benchmark.runfolder import run_manuals
 from benchmark.runner import results_table, run_benchmark
 from benchmark.setwise import manual_noises
 from benchmark.tracks import DEFAULT_NOISE, TRACKS, UNSEEN_CONFIG, UNSEEN_NOISE, get_track
@@ -138,16 +138,14 @@ def test_unseen_manuals_come_from_their_own_generator_configuration():
 def test_the_report_rebuilds_a_tracks_manuals():
     unseen = get_track("unseen")
     made = unseen.generated(2, 5, unseen.generator_config(3, 3))
-    results = {
-        "config": {
-            "track": "unseen",
-            "seed": 5,
-            "source": {"generated": 2, "manual_config": {"min_steps": 3, "max_steps": 3}},
-        }
+    config = {
+        "track": "unseen",
+        "seed": 5,
+        "source": {"generated": 2, "manual_config": {"min_steps": 3, "max_steps": 3}},
     }
-    assert [m.to_json() for m in run_manuals(results)] == [m.to_json() for m in made]
-    del results["config"]["track"]  # a run from before tracks: eca
-    assert [m.seed for m in run_manuals(results)] == [
+    assert [m.to_json() for m in run_manuals(config)] == [m.to_json() for m in made]
+    del config["track"]  # a run from before tracks: eca
+    assert [m.seed for m in run_manuals(config)] == [
         m.seed for m in get_track("eca").generated(2, 5, ManualConfig(3, 3))
     ]
 

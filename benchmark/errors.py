@@ -2,6 +2,8 @@
 
 from legoeca.errors import UserError
 
+__all__ = ["BenchError"]
+
 
 class BenchError(UserError):
     """A benchmark input is unusable; the one-line message names the file and what is wrong."""

@@ -1,4 +1,6 @@
-"""The built-in correctors and the listing of every known one (``legoeca-bench list``).
+"""The built-in correctors and the listing of every known one (``legoeca-bench list``). The
+built-ins are the baselines; models plug in by entry point (pyproject.toml), as a third
+party's do.
 
 Specs are resolved by :mod:`legoeca.plugins` (built-in name, ``module:attr``, entry points in
 the group ``legoeca.correctors``), with the one calling convention ``factory(env)`` shared
@@ -37,10 +39,6 @@ CORRECTORS = Kind(
         "render-compare": Builtin(
             "benchmark.correctors.render_compare:RenderCompareCorrector",
             "training-free: renders each part and its alternatives, keeps the best image fit",
-        ),
-        "scanet": Builtin(
-            "benchmark.scanet.plugin:scanet_corrector",
-            "the paper's learned corrector (shipped weights, or -o checkpoint=RUN/best.pt)",
         ),
     },
     BenchError,

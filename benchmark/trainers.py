@@ -1,6 +1,7 @@
 """Trainers are plug-ins too: ``legoeca-bench train MODEL [STEP]`` resolves MODEL with the one
-loader (:mod:`legoeca.plugins`: a built-in name, ``module:attr``, or an entry point in the
-group ``legoeca.trainers``) and runs one of its declared steps (docs/BENCHMARK.md, "Trainers").
+loader (:mod:`legoeca.plugins`: ``module:attr``, or an entry point in the group
+``legoeca.trainers``, as every model's is; none is built in) and runs one of its declared steps
+(docs/BENCHMARK.md, "Trainers").
 
 A trainer is a :class:`Trainer` (or a class or function that makes one with no arguments):
 its name and its steps, each a :class:`TrainStep` with the options it declares. Every step
@@ -17,7 +18,9 @@ from typing import Any
 
 from benchmark.errors import BenchError
 from legoeca import plugins
-from legoeca.plugins import Builtin, Kind, Option
+from legoeca.plugins import Kind, Option
+
+__all__ = ["DEFAULT_STEP", "TrainJob", "TrainStep", "Trainer"]
 
 #: The step ``legoeca-bench train MODEL`` runs when none is named.
 DEFAULT_STEP = "train"
@@ -52,24 +55,16 @@ class TrainStep:
 @dataclass(frozen=True)
 class Trainer:
     """A trainer plug-in: its name and its steps by name (``train`` is the one run by
-    default; others, such as preparing inputs or tuning on val, are the trainer's own)."""
+    default; others, such as preparing inputs or tuning on val, are the trainer's own), and
+    the one line ``legoeca-bench list`` shows for it."""
 
     name: str
     steps: Mapping[str, TrainStep]
+    SUMMARY: str = ""
 
 
-TRAINERS = Kind(
-    "trainer",
-    "legoeca.trainers",
-    "steps",
-    {
-        "scanet": Builtin(
-            "benchmark.scanet.plugin:TRAINER",
-            "SCANet (docs/SCANET.md): steps train, prepare (the example cache), tune (on val)",
-        )
-    },
-    BenchError,
-)
+#: No trainer is built in: every one is an entry point (models' are) or ``module:attr``.
+TRAINERS = Kind("trainer", "legoeca.trainers", "steps", {}, BenchError)
 
 
 def load_trainer(spec: str) -> Trainer:

@@ -16,10 +16,29 @@ import numpy as np
 from .parts import Catalog, Part, default_catalog
 from .parts.geometry import HALF, PLATE_HEIGHT
 
+__all__ = [
+    "GRID_ORIGIN",
+    "GRID_SHAPE",
+    "GRID_SPAN_LDU",
+    "STATUSES",
+    "VOXEL_LDU",
+    "Assembly",
+    "InvalidPlacement",
+    "Placement",
+    "Pose",
+    "part_grid",
+    "pose_status",
+    "same_pose",
+]
+
+#: the occupancy grid's cells (x, y, z): half cells, docs/CONVENTIONS.md §5
 GRID_SHAPE = (130, 130, 130)
 GRID_ORIGIN = np.array([65, 16, 65], dtype=np.int32)  # voxel index of the world origin
+#: one grid cell's size in LDU (half a stud, half a plate, half a stud)
 VOXEL_LDU = np.array([10.0, 4.0, 10.0])
+#: the whole grid's size in LDU
 GRID_SPAN_LDU = np.array([1300.0, 520.0, 1300.0])
+#: a part's four labels, in their label-code order: `pose_status`'s answers
 STATUSES = ("correct", "position", "rotation", "both")
 
 

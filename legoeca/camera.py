@@ -12,6 +12,9 @@ from functools import cached_property
 
 import numpy as np
 
+__all__ = ["DEFAULT_AZIMUTH", "DEFAULT_ELEVATION", "DEFAULT_SIZE", "Camera"]
+
+#: the manual camera's default view (degrees) and image size (pixels)
 DEFAULT_ELEVATION = 30.0
 DEFAULT_AZIMUTH = 225.0
 DEFAULT_SIZE = 512

@@ -6,6 +6,8 @@ from __future__ import annotations
 from collections.abc import Collection, Mapping
 from typing import Any
 
+__all__ = ["differing_keys"]
+
 
 def differing_keys(
     a: Mapping[str, Any], b: Mapping[str, Any], ignore: Collection[str] = ()

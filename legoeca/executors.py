@@ -42,6 +42,9 @@ from typing import Any
 
 from .errors import UserError
 
+__all__ = ["EXECUTORS", "ExecutorConfig", "TaskFailed", "open_executor"]
+
+#: the executor kinds (`ExecutorConfig.kind`), described above
 EXECUTORS = ("local", "dask", "dask-local", "slurm")
 DEFAULT_RETRIES = 2
 # how long a run waits for the first worker of an existing cluster before it gives up

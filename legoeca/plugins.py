@@ -5,7 +5,7 @@ A spec is resolved, in this order, as
 1. a built-in name of its kind (``default`` for assemblers; see ``legoeca-bench list``);
 2. ``module:attr`` (``attr`` may be dotted): an importable object;
 3. the name of an entry point in the kind's group (``legoeca.assemblers``,
-   ``legoeca.correctors``) of an installed package.
+   ``legoeca.correctors``, ``legoeca.trainers``) of an installed package.
 
 One calling convention (docs/ARCHITECTURE.md, "Plug-ins"): the object found is either a
 factory called with one :class:`PluginEnv` (a class whose ``__init__`` takes the env works),
@@ -25,6 +25,10 @@ from typing import Any
 
 from .errors import UserError
 from .parts import Catalog
+
+#: What a plug-in's author uses (docs/reference/public-api.md); the loader's other names
+#: (`Kind`, `find`, `build`, `check_options`, ...) serve the two CLIs.
+__all__ = ["Option", "PluginEnv", "boolean", "declared_options", "option_values"]
 
 
 @dataclass(frozen=True)
@@ -188,11 +192,16 @@ def known_names(kind: Kind) -> list[str]:
 
 
 def describe(kind: Kind) -> list[tuple[str, str]]:
-    """(name, one-line summary) of every known plug-in of a kind (its options: `options_of`)."""
+    """(name, one-line summary) of every known plug-in of a kind (its options: `options_of`).
+    An installed plug-in's summary is the ``SUMMARY`` it declares (loading it), else where it
+    lives."""
     rows = [(name, b.summary) for name, b in kind.builtins.items()]
     for name, ep in sorted(entry_points(kind).items()):
         if name not in kind.builtins:
-            rows.append((name, f"plug-in {ep.value}"))
+            summary = getattr(find(kind, name), "SUMMARY", None)
+            if not isinstance(summary, str) or not summary:
+                summary = f"plug-in {ep.value}"
+            rows.append((name, summary))
     return rows
 
 

@@ -15,6 +15,8 @@ from .parts import Catalog, default_catalog
 if TYPE_CHECKING:
     from .render.styles import Style
 
+__all__ = ["scene_items", "step_images"]
+
 
 def scene_items(placements: Iterable[Placement], catalog: Catalog | None = None) -> list:
     """One `RenderItem` per placement: the part's mesh at its pose, in its LDraw colour."""

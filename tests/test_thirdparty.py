@@ -114,13 +114,14 @@ def test_trainers_are_found_by_entry_point_too(monkeypatch, tmp_path):
 
 
 def test_the_core_names_no_model():
-    """The core CLI and loop import and name no model; listing the plug-ins imports no torch."""
+    """The core CLI, loop and plug-in tables import and name no model (models are entry points);
+    listing the plug-ins imports no torch."""
     import subprocess
     import sys
     from pathlib import Path
 
     root = Path(__file__).resolve().parents[1]
-    for name in ("cli.py", "runner.py", "setwise.py"):
+    for name in ("cli.py", "runner.py", "setwise.py", "registry.py", "trainers.py"):
         assert "scanet" not in (root / "benchmark" / name).read_text().lower(), name
     code = (
         "import sys; from click.testing import CliRunner; from benchmark.cli import main; "

@@ -23,6 +23,17 @@ from legoeca.assembly import Assembly, Pose
 from legoeca.camera import Camera
 from legoeca.plugins import PluginEnv
 
+__all__ = [
+    "OPTIONAL_INPUTS",
+    "Corrector",
+    "CorrectorEnv",
+    "Decision",
+    "StepTruth",
+    "StepView",
+    "ViewPart",
+    "uses_ground_truth",
+]
+
 #: The optional inputs a corrector may ask for in ``needs``.
 OPTIONAL_INPUTS: frozenset[str] = frozenset({"assembly_image", "part_images", "voxels"})
 

@@ -31,11 +31,16 @@ from legoeca.assembly import Assembly
 from legoeca.errors import UserError
 from legoeca.executors import ExecutorConfig, open_executor
 from legoeca.parts import default_catalog
-from legoeca.shards.handles import ProcessHandles
-from legoeca.shards.manifest import read_manifest
-from legoeca.shards.reader import shard_examples, shard_manual_entries
-from legoeca.shards.schema import TEMP_SUFFIX
-from legoeca.shards.writer import LIBVER, append_rows, sha256_file
+from legoeca.shards import (
+    TEMP_SUFFIX,
+    ProcessHandles,
+    append_rows,
+    create_table_file,
+    read_manifest,
+    sha256_file,
+    shard_examples,
+    shard_manual_entries,
+)
 
 from .config import ScanetConfig
 from .data import PER_PART, PER_SEAT, PartTable, pixel_index, prepare_stored
@@ -212,7 +217,7 @@ def prepare_shard(config: dict, shard: str, shard_sha256: str, out: str) -> dict
     manual_row: dict[int, int] = {}
     shape: tuple[int, int, Assembly] | None = None  # (manual, step, shape before that step)
     try:
-        with h5py.File(tmp, "w", libver=LIBVER, track_order=True) as f:
+        with create_table_file(tmp) as f:
             f.attrs["format"] = CACHE_FORMAT
             f.attrs["version"] = CACHE_VERSION
             f.attrs["inputs"] = json.dumps(input_config(cfg), sort_keys=True)

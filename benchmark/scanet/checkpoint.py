@@ -47,7 +47,7 @@ def autocast(device: torch.device, precision: str = "fp32"):
 
 def versions() -> dict:
     """The versions a checkpoint records."""
-    from legoeca.shards.manifest import legoeca_version
+    from legoeca.shards import legoeca_version
 
     return {
         "legoeca": legoeca_version(),

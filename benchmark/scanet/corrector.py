@@ -21,14 +21,15 @@ from legoeca.plugins import option_values
 from . import shipped
 from .checkpoint import autocast, load_model, pick_device
 from .data import PartTable, _chw, collate, pixel_index, prepare
-from .plugin import CORRECTOR_OPTIONS
+from .options import CORRECTOR_OPTIONS
 from .policy import correct_parts, part_heads
 
 
 class ScanetCorrector:
     """The trained SCANet of the option `checkpoint` (the shipped weights when none is given,
     `shipped.resolve_options`), with the option `policy` and `threshold`, on `device` at
-    `precision`: the options declared in :mod:`benchmark.scanet.plugin`, checked there."""
+    `precision`: the options declared in :mod:`benchmark.scanet.options`, checked in the
+    harness against the plug-in's declaration (:mod:`benchmark.scanet.plugin`)."""
 
     name = "scanet"
     needs: frozenset[str] = frozenset({"assembly_image", "voxels"})

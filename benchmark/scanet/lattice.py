@@ -8,7 +8,7 @@ even-offset y bin `2y + 16`. Yaws fold to the smallest yaw of their symmetry cla
 from __future__ import annotations
 
 from legoeca.assembly import GRID_ORIGIN, Pose
-from legoeca.parts.catalog import Part
+from legoeca.parts import Part
 
 from .config import GRID
 

@@ -1,5 +1,7 @@
 """SCANet as plug-ins of the benchmark (docs/SCANET.md): its corrector factory and trainer,
-with the options each declares. Importing this module does not import torch; the factory and
+with the options each declares, registered the way a third party's are: by the entry points
+``scanet`` in the groups ``legoeca.correctors`` and ``legoeca.trainers`` (pyproject.toml;
+docs/reference/public-api.md). Importing this module does not import torch; the factory and
 the trainer's steps import what they run."""
 
 from __future__ import annotations
@@ -12,41 +14,9 @@ from benchmark.trainers import Trainer, TrainJob, TrainStep
 from legoeca.plugins import Option
 
 from . import shipped
-from .policy import POLICIES
+from .options import CACHE, CONFIG, CORRECTOR_OPTIONS, DEVICE, PRECISION
 
 MAX_EPOCHS = 10_000  # the paper's schedule is 100
-
-DEVICE = Option(
-    "device", default="auto", choices=("auto", "cpu", "cuda"), help="where the network runs"
-)
-PRECISION = Option(
-    "precision", default="fp32", choices=("fp32", "bf16"), help="fp32, or bf16 autocast"
-)
-CACHE = Option("cache", Path, help="prepared-example cache folder (default: DATA/scanet-cache/TAG)")
-CONFIG = Option(
-    "config",
-    default="small",
-    help="small, paper, tiny (a smoke test), an ablation (docs/SCANET.md) or a JSON file",
-)
-
-#: The corrector's options (`legoeca-bench run scanet -o KEY=VALUE`).
-CORRECTOR_OPTIONS = (
-    Option("checkpoint", str, help="trained model RUN/best.pt (default: the shipped weights)"),
-    Option(
-        "policy",
-        default="paper",
-        choices=tuple(POLICIES),
-        help="the correction policy (default: the card's with the shipped weights)",
-    ),
-    Option(
-        "threshold",
-        float,
-        bounds=(0.0, 1.0),
-        help="call a part wrong only when P(not correct) >= this (default: off, the argmax)",
-    ),
-    DEVICE,
-    PRECISION,
-)
 
 
 def scanet_corrector(env: Any) -> Any:
@@ -58,6 +28,9 @@ def scanet_corrector(env: Any) -> Any:
 
 scanet_corrector.OPTIONS = CORRECTOR_OPTIONS  # type: ignore[attr-defined]
 scanet_corrector.resolve_options = shipped.resolve_options  # type: ignore[attr-defined]
+scanet_corrector.SUMMARY = (  # type: ignore[attr-defined]
+    "the paper's learned corrector (shipped weights, or -o checkpoint=RUN/best.pt)"
+)
 
 
 def _train(job: TrainJob) -> str:
@@ -173,4 +146,5 @@ TRAINER = Trainer(
             ),
         ),
     },
+    SUMMARY="SCANet (docs/SCANET.md): steps train, prepare (the example cache), tune (on val)",
 )

@@ -26,7 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from legoeca.assembly import STATUSES, Pose
-from legoeca.parts.catalog import Part
+from legoeca.parts import Part
 
 from .config import GRID
 from .lattice import ORIGIN, bins_pose, fold_yaw
@@ -227,8 +227,8 @@ def correct_part(
     threshold: float | None = None,
     policy: str = "paper",
 ) -> tuple[str, Pose]:
-    """The (status, pose) `policy` (a name in `POLICIES`, checked where options are read,
-    `benchmark.scanet.plugin`) gives one part whose assembler pose is `current`."""
+    """The (status, pose) `policy` (a name in `POLICIES`, declared in
+    `benchmark.scanet.options`) gives one part whose assembler pose is `current`."""
     return POLICIES[policy](part, current, heads, threshold)
 
 

@@ -11,9 +11,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from legoeca.assemblers.lifting import connection_candidates
+from legoeca.assemblers import connection_candidates
 from legoeca.assembly import Assembly, Pose
-from legoeca.parts.catalog import Part
+from legoeca.parts import Part
 
 
 def part_seats(shape: Assembly, part: Part, limit: int) -> np.ndarray:

@@ -60,7 +60,7 @@ class TrainOptions:
 
 def manifest_sha256(folder: Path) -> str:
     """Checksum of a dataset's manifest.json (it lists every shard's sha256)."""
-    from legoeca.shards.writer import sha256_file
+    from legoeca.shards import sha256_file
 
     path = Path(folder) / "manifest.json"
     if not path.is_file():

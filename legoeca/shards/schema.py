@@ -20,6 +20,7 @@ SCHEMA_VERSION = 2
 READABLE_VERSIONS = (1, 2)
 SHARD_PATTERN = "shard-{:05d}.h5"
 MANIFEST = "manifest.json"
+#: the name suffix of a file being written (renamed when complete: one left over is unfinished)
 TEMP_SUFFIX = ".tmp"
 PACKED_OCCUPANCY = int(np.prod(GRID_SHAPE)) // 8  # bytes of one np.packbits'd 130³ grid
 GZIP_LEVEL = 4  # HDF5 deflate level for images and voxels (docs/SHARDS.md: measured)

@@ -18,6 +18,9 @@ from .handles import ProcessHandles
 from .reader import open_dataset
 from .schema import SPLITS, unpack_occupancy
 
+__all__ = ["POSE_COLUMNS", "LegoEcaDataset", "collate_examples"]
+
+#: the columns of a pose row (`predicted`, `correct`)
 POSE_COLUMNS = ("x", "y", "z", "yaw")
 
 

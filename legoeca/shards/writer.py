@@ -111,12 +111,21 @@ def sha256_file(path: Path) -> str:
     return h.hexdigest()
 
 
+def create_table_file(path: Path | str) -> h5py.File:
+    """A new HDF5 file at `path`, open for writing, with the shards' settings (fixed library
+    version bounds, creation-ordered links and attributes), so its bytes are a function of
+    what is written into it: fill its groups (tables) with `append_rows`. Shards and a model's
+    files of prepared tensors (SCANet's cache) are made this one way (docs/SHARDS.md)."""
+    return h5py.File(path, "w", libver=LIBVER, track_order=True)
+
+
 def append_rows(
     group: h5py.Group, name: str, data: np.ndarray, start: int, compressed: bool, chunk_rows: int
 ) -> None:
-    """Write `data` as rows `start`.. of column `name` of `group`, made on first use with the
-    row shape of `data`: resizable, one row per gzip chunk when `compressed` (an image read
-    alone decodes alone), else `chunk_rows` rows per chunk; no timestamps, flushed at once."""
+    """Write `data` as rows `start`.. of column `name` of `group` (a table of a
+    `create_table_file` file), made on first use with the row shape of `data`: resizable, one
+    row per gzip chunk when `compressed` (an image read alone decodes alone), else
+    `chunk_rows` rows per chunk; no timestamps, flushed at once."""
     if name not in group:
         row_shape = data.shape[1:]
         group.create_dataset(
@@ -152,7 +161,7 @@ class ShardWriter:
     def __init__(self, path: Path, attrs: dict | None = None) -> None:
         self.path = Path(path)
         self.tmp = self.path.with_name(self.path.name + TEMP_SUFFIX)
-        self.file = h5py.File(self.tmp, "w", libver=LIBVER, track_order=True)
+        self.file = create_table_file(self.tmp)
         self.file.attrs["schema_version"] = SCHEMA_VERSION
         for k, v in (attrs or {}).items():
             self.file.attrs[k] = v

@@ -1,7 +1,7 @@
 """Trainers are plug-ins too: ``legoeca-bench train MODEL [STEP]`` resolves MODEL with the one
 loader (:mod:`legoeca.plugins`: ``module:attr``, or an entry point in the group
 ``legoeca.trainers``, as every model's is; none is built in) and runs one of its declared steps
-(docs/BENCHMARK.md, "Trainers").
+(docs/reference/writing-a-corrector.md, "Trainers").
 
 A trainer is a :class:`Trainer` (or a class or function that makes one with no arguments):
 its name and its steps, each a :class:`TrainStep` with the options it declares. Every step

@@ -1,11 +1,10 @@
 """The default assembler's poses are pinned: speed work must not change a single output.
 
 `tests/data/assembler_poses.json` holds the poses the assembler gave (before the speed work of
-docs/ASSEMBLER.md, "Speed") for every step of two small manuals: one clean image and two noisy
-copies at the default noise per step, drawn the way `legoeca.generate` draws them and
-assembled in that order (so caches that span the copies of one step are exercised).
-Regenerate only for an intended change of the algorithm: `python tests/test_assembler_pinned.py`.
-"""
+docs/models/default-assembler.md, "Speed") for every step of two small manuals: one clean image and
+two noisy copies at the default noise per step, drawn the way `legoeca.manual_records` draws them
+and assembled in that order (so caches that span the copies of one step are exercised). Regenerate
+only for an intended change of the algorithm: `python tests/test_assembler_pinned.py`."""
 
 from __future__ import annotations
 
@@ -17,10 +16,10 @@ import numpy as np
 import pytest
 
 from legoeca.assemblers import DefaultAssembler, StepInput, StepPart
-from legoeca.generate import noise_rng
 from legoeca.manual import ManualConfig, generate_manual
 from legoeca.noise import NoiseConfig, apply_noise
 from legoeca.scene import step_images
+from legoeca.seeds import noise_rng
 
 PINNED = Path(__file__).parent / "data" / "assembler_poses.json"
 SEEDS = (3, 11)

@@ -42,6 +42,7 @@ PUBLIC = (
     "legoeca.nets",
     "legoeca.executors",
     "legoeca.configdiff",
+    "legoeca.atomic",
     "benchmark.errors",
     "benchmark.correctors.base",
     "benchmark.trainers",

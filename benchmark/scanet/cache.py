@@ -1,4 +1,4 @@
-"""SCANet's prepared examples on disk (docs/SCANET.md, "Prepared examples"): made once per
+"""SCANet's prepared examples on disk (docs/models/scanet.md, "Prepared examples"): made once per
 dataset and config, one cache file per dataset shard, in parallel through the project's
 executors, and read back one example at a time (memory stays flat however large the data).
 
@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
 import sys
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -27,12 +26,12 @@ import torch
 from torch.utils.data import Dataset
 
 from benchmark.errors import BenchError
+from legoeca import atomic
 from legoeca.assembly import Assembly
 from legoeca.errors import UserError
 from legoeca.executors import ExecutorConfig, open_executor
 from legoeca.parts import default_catalog
 from legoeca.shards import (
-    TEMP_SUFFIX,
     ProcessHandles,
     append_rows,
     create_table_file,
@@ -125,7 +124,7 @@ def prepare_cache(
     if gone and log:
         log(f"{folder}: dropping {len(gone)} cache files of shards the dataset no longer has")
     folder.mkdir(parents=True, exist_ok=True)
-    for path in [*folder.glob("*" + TEMP_SUFFIX), *(folder / n for n in gone)]:
+    for path in [*folder.glob("*" + atomic.TEMP_SUFFIX), *(folder / n for n in gone)]:
         path.unlink(missing_ok=True)
     index = {**index, "dataset": {"folder": str(data), "manifest_sha256": manifest_sha}}
     index["shards"] = dict(sorted(kept.items()))
@@ -196,9 +195,7 @@ def _read_index(folder: Path, config: ScanetConfig) -> dict:
 
 
 def _write_index(folder: Path, index: dict) -> None:
-    tmp = folder / (CACHE_JSON + TEMP_SUFFIX)
-    tmp.write_text(json.dumps(index, indent=1, sort_keys=True) + "\n")
-    os.replace(tmp, folder / CACHE_JSON)
+    atomic.write_text(folder / CACHE_JSON, json.dumps(index, indent=1, sort_keys=True) + "\n")
 
 
 def prepare_shard(config: dict, shard: str, shard_sha256: str, out: str) -> dict:
@@ -210,7 +207,7 @@ def prepare_shard(config: dict, shard: str, shard_sha256: str, out: str) -> dict
     path, out_path = Path(shard), Path(out)
     if sha256_file(path) != shard_sha256:
         raise BenchError(f"{path}: sha256 differs from the manifest's (run `legoeca validate`)")
-    tmp = out_path.with_name(out_path.name + TEMP_SUFFIX)
+    tmp = atomic.temp_path(out_path)
     manuals = {e.index: e for e in shard_manual_entries(path)}
     rows = {"examples": 0, "parts": 0, "seats": 0, "manuals": 0}
     counts = dict.fromkeys(SPLITS, 0)
@@ -247,10 +244,8 @@ def prepare_shard(config: dict, shard: str, shard_sha256: str, out: str) -> dict
                 _append_item(f, rows, item, manual_row[ex.manual_index], ex)
                 counts[ex.split] += 1
             f.attrs["examples"] = rows["examples"]
-        with open(tmp, "rb+") as fh:
-            os.fsync(fh.fileno())
         digest = sha256_file(tmp)
-        os.replace(tmp, out_path)
+        atomic.commit(tmp, out_path, fsync=True)
     except BaseException:
         tmp.unlink(missing_ok=True)
         raise

@@ -1,4 +1,4 @@
-"""SCANet's declared options (docs/SCANET.md): the corrector's, and those its trainer's steps
+"""SCANet's declared options (docs/models/scanet.md): the corrector's, and those its trainer's steps
 share. A leaf that both the plug-in declarations (`plugin`) and the corrector (`corrector`)
 read, so neither imports the other; no torch."""
 
@@ -20,7 +20,7 @@ CACHE = Option("cache", Path, help="prepared-example cache folder (default: DATA
 CONFIG = Option(
     "config",
     default="small",
-    help="small, paper, tiny (a smoke test), an ablation (docs/SCANET.md) or a JSON file",
+    help="small, paper, tiny (a smoke test), an ablation (docs/models/scanet.md) or a JSON file",
 )
 
 #: The corrector's options (`legoeca-bench run scanet -o KEY=VALUE`).

@@ -1,4 +1,4 @@
-"""SCANet as plug-ins of the benchmark (docs/SCANET.md): its corrector factory and trainer,
+"""SCANet as plug-ins of the benchmark (docs/models/scanet.md): its corrector factory and trainer,
 with the options each declares, registered the way a third party's are: by the entry points
 ``scanet`` in the groups ``legoeca.correctors`` and ``legoeca.trainers`` (pyproject.toml;
 docs/reference/public-api.md). Importing this module does not import torch; the factory and
@@ -146,5 +146,6 @@ TRAINER = Trainer(
             ),
         ),
     },
-    SUMMARY="SCANet (docs/SCANET.md): steps train, prepare (the example cache), tune (on val)",
+    SUMMARY="SCANet (docs/models/scanet.md): steps train, prepare (the example cache), tune "
+    "(on val)",
 )

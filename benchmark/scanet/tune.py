@@ -1,14 +1,14 @@
-"""Choose SCANet's policy and threshold on the val split (docs/SCANET.md, "Choosing the
+"""Choose SCANet's policy and threshold on the val split (docs/models/scanet.md, "Choosing the
 policy"): the share of val parts each policy leaves at the correct pose, at each threshold,
 from one pass of the trained model. The benchmark never informs this choice."""
 
 from __future__ import annotations
 
 import json
-import os
 from pathlib import Path
 
 from benchmark.errors import BenchError
+from legoeca import atomic
 
 from .cache import CachedExamples, prepare_cache
 from .checkpoint import load_model, pick_device
@@ -58,9 +58,7 @@ def _manifest_sha(data: Path) -> str:
 
 def write_tune(result: dict, path: Path) -> None:
     """The sweep as JSON, written atomically."""
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps(result, indent=1) + "\n")
-    os.replace(tmp, path)
+    atomic.write_text(path, json.dumps(result, indent=1) + "\n")
 
 
 def format_tune(result: dict) -> str:

@@ -7,7 +7,7 @@ DEMO   ?= demo-out
 APT_PKGS := libosmesa6 libegl1 libegl-mesa0 libgl1-mesa-dri libgl1 libglu1-mesa
 BROWSER  := chromium
 
-.PHONY: install system-deps test lint demo perf docker-check clean \
+.PHONY: install system-deps test test-quick lint demo perf docker-check clean \
 	cluster-deps cluster-up cluster-down image-deps image-base wheels image image-test
 
 install: $(STAMP)
@@ -41,6 +41,10 @@ lint: install
 
 test: install lint
 	$(VENV)/bin/pytest
+
+# the suite less its tests marked slow (pyproject.toml's markers), for a quick check while editing
+test-quick: install
+	$(VENV)/bin/pytest -m "not slow"
 
 # The main job end to end on a small default: a dataset, its statistics, a benchmark run.
 DEMO_MANUALS ?= 8

@@ -9,7 +9,7 @@ import pytest
 from click.testing import CliRunner
 
 from benchmark.cli import main
-from benchmark.metrics import PER_PART_COLUMNS, read_per_part, score_setwise
+from benchmark.metrics import METRICS_VERSION, PER_PART_COLUMNS, read_per_part, score_setwise
 from benchmark.report import RESULT_KEYS
 
 TINY_RUN = [
@@ -68,7 +68,7 @@ def test_run_writes_every_output(identity_run):
         assert (out / name).is_file(), name
     assert len(list((out / "pictures").glob("*.png"))) <= 1
     results = json.loads((out / "results.json").read_text())
-    assert tuple(results) == RESULT_KEYS
+    assert tuple(results) == RESULT_KEYS and results["metrics_version"] == METRICS_VERSION
     assert set(results["metrics"]) == {"assembler", "corrected"}
     assert results["config"]["ground_truth_used"] is False
     assert results["config"]["isolation"] == "sandbox"

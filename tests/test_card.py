@@ -28,10 +28,9 @@ from legoeca.shards import open_dataset, read_manifest
 
 
 @pytest.fixture(scope="module")
-def dataset(tmp_path_factory):
-    out = tmp_path_factory.mktemp("card-data")
-    run_generate(tiny(manuals=4, shard_size=2), out, progress=False, log=lambda m: None)
-    return out
+def dataset(tiny_dataset_4x2):
+    """`tiny(manuals=4, shard_size=2)` generated once per session (conftest.py), read-only."""
+    return tiny_dataset_4x2
 
 
 def croissant_of(folder) -> dict:
@@ -94,7 +93,8 @@ def test_schema_lists_every_column_of_a_shard(dataset):
 
 
 def test_croissant_passes_mlcroissant(dataset):
-    mlc = pytest.importorskip("mlcroissant", reason="mlcroissant is not installed")
+    why = "mlcroissant is not installed: make install (pip install -e '.[croissant]')"
+    mlc = pytest.importorskip("mlcroissant", reason=why)
     ds = mlc.Dataset(jsonld=str(dataset / CROISSANT))
     assert not ds.metadata.ctx.issues.errors
     rows = {r["splits/name"]: r["splits/examples"] for r in ds.records("splits")}

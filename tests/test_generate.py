@@ -89,10 +89,9 @@ def digests(folder: Path) -> dict[str, str]:
 
 
 @pytest.fixture(scope="module")
-def reference(tmp_path_factory):
-    out = tmp_path_factory.mktemp("ref")
-    summary = run_generate(tiny(), out, progress=False, log=lambda m: None)
-    return out, summary
+def reference(tiny_run):
+    """`tiny()` generated once per session (conftest.py): (folder, summary), read-only."""
+    return tiny_run
 
 
 def test_reference_run_is_valid_and_summarised(reference):

@@ -208,6 +208,11 @@ def test_runs_on_other_manuals_seeds_or_tracks_are_refused(runs, tmp_path):
         (copy / "results.json").write_text(json.dumps(results))
         r = runner.invoke(main, ["report", str(runs / "identity"), str(copy), "--out", page])
         assert r.exit_code == 2 and f"runs differ in {key}:" in r.output, r.output
+    results["config"] = json.loads((runs / "random" / "results.json").read_text())["config"]
+    results["metrics_version"] += "-old"  # scored by other definitions: no comparison
+    (copy / "results.json").write_text(json.dumps(results))
+    r = runner.invoke(main, ["report", str(runs / "identity"), str(copy), "--out", page])
+    assert r.exit_code == 2 and "runs differ in metrics_version:" in r.output, r.output
     r = runner.invoke(main, ["report", str(runs / "identity"), str(runs / "random")])
     assert r.exit_code == 2 and "--out" in r.output
     r = runner.invoke(main, ["report", str(tmp_path)])
@@ -228,7 +233,7 @@ def test_missing_pictures_are_drawn_again(runs, tmp_path):
 
 
 @pytest.mark.skipif(
-    find_chromium() is None, reason="chromium is not installed (apt-get install chromium)"
+    find_chromium() is None, reason="chromium is not installed: make system-deps (apt chromium)"
 )
 def test_report_in_headless_chromium(runs, tmp_path):
     shot = tmp_path / "report.png"

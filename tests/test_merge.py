@@ -29,10 +29,9 @@ def quiet(_: str) -> None:
 
 
 @pytest.fixture(scope="module")
-def reference(tmp_path_factory):
-    out = tmp_path_factory.mktemp("ref")
-    run_generate(tiny(manuals=MANUALS), out, progress=False, log=quiet)
-    return out
+def reference(tiny_run):
+    """`tiny()` (MANUALS manuals) generated once per session (conftest.py), read-only."""
+    return tiny_run[0]
 
 
 def part_of(reference: Path, folder: Path, shards: set[int]) -> Path:

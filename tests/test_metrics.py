@@ -10,7 +10,6 @@ import pytest
 
 from benchmark.errors import BenchError
 from benchmark.metrics import (
-    METRICS_VERSION,
     PER_PART_COLUMNS,
     STATUSES,
     component_accuracy,
@@ -41,12 +40,6 @@ ROWS = [
 def table(rows: list[tuple] = ROWS) -> pd.DataFrame:
     cols = ["manual", "step", "part", "asm_correct", "cor_correct", "asm_status", "pred_status"]
     return pd.DataFrame(rows, columns=cols)
-
-
-def test_constants() -> None:
-    assert METRICS_VERSION == "1"
-    assert STATUSES == ("correct", "position", "rotation", "both")
-    assert len(PER_PART_COLUMNS) == 20 and len(set(PER_PART_COLUMNS)) == 20
 
 
 def test_component_accuracy_is_micro_average() -> None:
@@ -182,11 +175,11 @@ def test_read_per_part_round_trip(tmp_path: Path) -> None:
 
 
 def test_read_per_part_missing_column_names_file_and_column(tmp_path: Path) -> None:
-    path = write(tmp_path, per_part_frame().drop(columns=["cor_yaw"]))
-    with pytest.raises(BenchError) as info:
-        read_per_part(path)
-    msg = str(info.value)
-    assert str(path) in msg and "cor_yaw" in msg and "\n" not in msg
+    for column in PER_PART_COLUMNS:  # each one is needed
+        path = write(tmp_path, per_part_frame().drop(columns=[column]))
+        with pytest.raises(BenchError) as info:
+            read_per_part(path)
+        assert str(info.value) == f"{path}: missing column {column!r}"
 
 
 def test_read_per_part_bad_status_names_row_and_value(tmp_path: Path) -> None:

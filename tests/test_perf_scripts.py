@@ -31,8 +31,14 @@ def test_gpu_check_runs_on_cpu_and_reports_every_number(tmp_path):
     assert 0.0 <= report["data_wait_share"] <= 1.0
     assert report["prepare_examples_per_s_per_core"] > 0 and report["cache_bytes_per_example"] > 0
     assert report["peak_gpu_gib"] is None and report["device"] == "cpu"
-    egl = report["egl"]
-    assert "error" in egl or (egl["ms_per_frame"] > 0 and egl["size"] == 64)
+    from legoeca.render.backend import probe_backend
+
+    egl, probe = report["egl"], probe_backend("egl")
+    if not probe.ok:  # the report says why, in one line; the frame time is untested here
+        assert list(egl) == ["error"] and egl["error"].strip(), egl
+        pytest.skip(f"EGL does not open a context here ({probe.hint}): no EGL frame time")
+    assert "error" not in egl, egl["error"]
+    assert egl["ms_per_frame"] > 0 and egl["size"] == 64 and egl["parts"] > 0
 
 
 @pytest.fixture(scope="module")

@@ -336,7 +336,8 @@ def test_osmesa_context_lookup_is_stable(renderer, scene):
     else:
         proc = _run(code)
         if "OSMesa" in proc.stderr and proc.returncode != 0:
-            pytest.skip("OSMesa not available: " + proc.stderr.strip().splitlines()[-1])
+            reason = proc.stderr.strip().splitlines()[-1]
+            pytest.skip(f"OSMesa not available ({reason}): make system-deps installs Mesa")
         out = proc.stdout.split()
     assert out == ["1", "0", "int"]
 

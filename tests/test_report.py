@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import subprocess
 from pathlib import Path
 
 import numpy as np
@@ -69,13 +70,46 @@ def test_results_json_refuses_bad_input(tmp_path: Path) -> None:
     assert not list(tmp_path.iterdir())
 
 
-def test_collect_versions_and_git_describe(tmp_path: Path) -> None:
+def test_collect_versions() -> None:
     versions = collect_versions()
     assert {"python", "numpy", "legoeca"} <= set(versions)
     assert versions["numpy"] == np.__version__
+
+
+def _git(repo: Path, *args: str) -> str:
+    ident = ["-c", "user.name=t", "-c", "user.email=t@example.org", "-c", "commit.gpgsign=false"]
+    done = subprocess.run(["git", "-C", str(repo), *ident, *args], capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    return done.stdout.strip()
+
+
+def test_git_describe_gives_the_commit_and_whether_tracked_files_changed(tmp_path: Path) -> None:
     assert git_describe(tmp_path) is None  # not a checkout
+    repo = tmp_path / "repo"
+    repo.mkdir()
+    _git(repo, "init", "-q")
+    assert git_describe(repo) == {"commit": None, "dirty": True}  # no commit yet
+    (repo / "a.txt").write_text("one\n")
+    _git(repo, "add", "a.txt")
+    _git(repo, "commit", "-q", "-m", "first")
+    head = _git(repo, "rev-parse", "HEAD")
+    assert git_describe(repo) == {"commit": head, "dirty": False}
+    (repo / "new.txt").write_text("untracked\n")  # untracked files do not count
+    assert git_describe(repo / "a.txt") == {"commit": head, "dirty": False}
+    (repo / "a.txt").write_text("two\n")
+    assert git_describe(repo) == {"commit": head, "dirty": True}
+    _git(repo, "add", "a.txt")  # staged counts too
+    assert git_describe(repo) == {"commit": head, "dirty": True}
+
+
+def test_git_describe_defaults_to_the_packages_checkout() -> None:
+    root = Path(__file__).resolve().parents[1]
+    inside = subprocess.run(["git", "-C", str(root), "rev-parse", "HEAD"], capture_output=True)
     here = git_describe()
-    assert here is None or set(here) == {"commit", "dirty"}
+    if inside.returncode != 0:  # an unpacked archive: nothing to record
+        assert here is None
+    else:
+        assert here["commit"] == inside.stdout.decode().strip()
 
 
 def test_per_manual_table(tmp_path: Path) -> None:

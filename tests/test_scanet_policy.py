@@ -47,9 +47,9 @@ def parts():
     return cat["2357"], cat["3004"]  # yaw classes 0123 and 0101
 
 
-def test_policies_are_a_table_of_named_functions():
-    assert list(POLICIES) == ["paper", "seat-position", "seat-check", "seats"]
-    assert all(callable(f) for f in POLICIES.values())
+def test_every_policy_is_a_value_of_the_correctors_policy_option():
+    for name in POLICIES:
+        assert corrector_options("scanet", {"policy": name})["policy"] == name
 
 
 @pytest.mark.parametrize("status", [0, 1, 2, 3])

@@ -7,6 +7,7 @@ module (PYTHONPATH, which sbatch passes on): they cancel their own SLURM job wit
 
 from __future__ import annotations
 
+import importlib.util
 import json
 import os
 import shlex
@@ -34,10 +35,18 @@ HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
 DAEMONS = ("munged", "mungekey", "slurmctld", "slurmd", "sbatch")
 missing = [d for d in DAEMONS if shutil.which(d) is None]
-pytestmark = pytest.mark.skipif(
-    bool(missing), reason=f"SLURM/munge not installed ({', '.join(missing)}): make cluster-deps"
-)
-pytest.importorskip("dask_jobqueue", reason="dask-jobqueue missing: pip install 'legoeca[slurm]'")
+# each test says why it skips (-rs); .ci/run turns these skips into failures (conftest.py)
+pytestmark = [
+    pytest.mark.skipif(
+        bool(missing),
+        reason=f"SLURM/munge not installed (no {', '.join(missing)} on PATH): `make "
+        "cluster-deps` installs Debian's slurmctld slurmd slurm-client munge (docs/CLUSTER.md)",
+    ),
+    pytest.mark.skipif(
+        importlib.util.find_spec("dask_jobqueue") is None,
+        reason="dask-jobqueue is not installed: pip install 'legoeca[slurm]'",
+    ),
+]
 
 
 def quiet(_: str) -> None:
@@ -100,10 +109,9 @@ def running(pid: int) -> bool:
 
 
 @pytest.fixture(scope="module")
-def reference(tmp_path_factory):
-    out = tmp_path_factory.mktemp("ref")
-    run_generate(tiny(manuals=MANUALS), out, progress=False, log=quiet)
-    return out
+def reference(tiny_run):
+    """`tiny()` (MANUALS manuals) generated once per session (conftest.py), read-only."""
+    return tiny_run[0]
 
 
 def on_slurm(retries: int = 2) -> ExecutorConfig:

@@ -7,21 +7,18 @@ from collections import Counter
 import pandas as pd
 import pytest
 from click.testing import CliRunner
-from test_generate import tiny
 
 from legoeca.assembly import STATUSES
 from legoeca.cli import main
 from legoeca.errors import UserError
-from legoeca.generate import run_generate
 from legoeca.shards import open_dataset
 from legoeca.stats import compute_stats, write_stats
 
 
 @pytest.fixture(scope="module")
-def dataset(tmp_path_factory):
-    out = tmp_path_factory.mktemp("stats-data")
-    run_generate(tiny(manuals=4, shard_size=2), out, progress=False, log=lambda m: None)
-    return out
+def dataset(tiny_dataset_4x2):
+    """`tiny(manuals=4, shard_size=2)` generated once per session (conftest.py), read-only."""
+    return tiny_dataset_4x2
 
 
 def test_shares_equal_a_direct_count(dataset, tmp_path):

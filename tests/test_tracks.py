@@ -170,10 +170,11 @@ def test_list_shows_the_tracks():
     )
 
 
-def test_tracks_are_declared():
-    assert set(TRACKS) == {"eca", "unseen", "style"}
-    assert get_track("eca").style == "plain" and get_track("style").style == "booklet"
-    assert get_track("style").manual_config == get_track("eca").manual_config
+def test_style_runs_the_eca_manuals():
+    """The style track changes the drawing only (test_style_track_shows_the_corrector_...)."""
+    eca, style = get_track("eca"), get_track("style")
+    made = [t.generated(2, 4, t.generator_config(2, 3)) for t in (eca, style)]
+    assert [m.to_json() for m in made[0]] == [m.to_json() for m in made[1]]
 
 
 def test_each_track_runs_at_its_own_calibrated_noise_unless_told():

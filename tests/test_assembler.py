@@ -74,6 +74,7 @@ def test_is_an_assembler(assembler):
     assert assembler.name == "default"
 
 
+@pytest.mark.slow
 def test_clean_images_place_visible_parts_exactly(cases, clean_results):
     correct = total = 0
     for (m, k, _, share), (_, _, poses) in zip(cases, clean_results, strict=True):
@@ -85,11 +86,13 @@ def test_clean_images_place_visible_parts_exactly(cases, clean_results):
     assert correct / total >= MIN_ACCURACY, (correct, total)
 
 
+@pytest.mark.slow
 def test_one_pose_per_part(cases, clean_results):
     for (m, k, _, _), (_, _, poses) in zip(cases, clean_results, strict=True):
         assert len(poses) == len(m.steps[k].parts)
 
 
+@pytest.mark.slow
 def test_poses_are_valid_placements_on_the_shape_before(clean_results):
     for m, k, poses in clean_results:
         shape = m.shape_before(k)
@@ -103,6 +106,7 @@ def test_poses_are_valid_placements_on_the_shape_before(clean_results):
             todo.remove(ok[0])
 
 
+@pytest.mark.slow
 def test_same_input_same_poses(cases, clean_results, renderer):
     fresh = DefaultAssembler(renderer=renderer)
     for (m, k, img, _), (_, _, poses) in list(zip(cases, clean_results, strict=True))[:6]:

@@ -264,6 +264,7 @@ def test_pixel_boxes_are_the_extremes_of_the_projected_pixels():
     assert (want[:, 0] == 0).any() and ((want[:, 0] > 0) & (want[:, 1] < h + 1)).any()
 
 
+@pytest.mark.slow
 def test_kept_scores_equal_fresh_scores_along_real_steps(monkeypatch):
     """Scores kept from an earlier round of the greedy loop equal the scores computed afresh
     for the same candidate on the shape, depth map and table as they are now."""

@@ -53,6 +53,7 @@ def renderer():
         yield r
 
 
+@pytest.mark.slow
 def test_poses_match_the_pinned_outputs(renderer):
     pinned = json.loads(PINNED.read_text())
     got = assembled_poses(renderer)

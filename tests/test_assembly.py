@@ -159,6 +159,7 @@ def test_free_studs_by_height_follow_the_shape():
                     assert sorted(s._free_studs_at(y)) == sorted(t for t in free if t[1] == y)
 
 
+@pytest.mark.slow
 def test_check_many_equals_check_row_by_row():
     """The vectorised rules give `check`'s answer for every row: connection candidates along
     real manuals (valid and not) and random rows (below ground, outside the grid, overlapping,

@@ -62,6 +62,7 @@ def _without_cd(table: str) -> list[str]:
     ]
 
 
+@pytest.mark.slow
 def test_run_writes_every_output(identity_run):
     out, output = identity_run
     for name in ("results.json", "per_part.csv", "per_manual.csv", "confusion.png"):
@@ -82,6 +83,7 @@ def test_run_writes_every_output(identity_run):
     assert "Assembler" in output and "+ identity" in output
 
 
+@pytest.mark.slow
 def test_offline_score_equals_online(identity_run):
     out, output = identity_run
     results = json.loads((out / "results.json").read_text())
@@ -96,6 +98,7 @@ def test_offline_score_equals_online(identity_run):
     assert _without_cd(scored.output) == _without_cd(online_table)
 
 
+@pytest.mark.slow
 def test_plugin_corrector_runs(tmp_path):
     out = tmp_path / "plugin"
     result = CliRunner().invoke(

@@ -3,12 +3,14 @@
 import json
 
 import numpy as np
+import pytest
 from click.testing import CliRunner
 from PIL import Image
 
 from legoeca.cli import main
 
 
+@pytest.mark.slow
 def test_render_manual_writes_every_step(tmp_path):
     out = tmp_path / "m"
     result = CliRunner().invoke(

@@ -94,6 +94,7 @@ def test_random_is_seeded():
     assert {s for s, _ in a} - {"correct"}  # it does flag something
 
 
+@pytest.mark.slow
 def test_render_compare_fixes_and_keeps():
     manuals = generated_manuals(2, 9, TINY)
     _, df, m = run(manuals, "render-compare", p_wrong=0.5)

@@ -114,6 +114,7 @@ def report_load(i: int) -> int:
     return busy
 
 
+@pytest.mark.slow
 def test_no_more_tasks_in_flight_than_worker_threads(scheduler):
     """A free worker takes the next task: the scheduler never holds more than one per thread
     (dealt out up front, 8 tasks would put 2 on each of the 2 workers)."""
@@ -125,6 +126,7 @@ def test_no_more_tasks_in_flight_than_worker_threads(scheduler):
 
 
 # ---------------------------------------------------------------------- generation
+@pytest.mark.slow
 def test_dask_local_cluster_gives_the_local_bytes(reference, tmp_path, capsys):
     pool = ExecutorConfig("dask-local", workers=2)
     summary = run_generate(tiny(manuals=2), tmp_path, progress=True, log=quiet, executor=pool)
@@ -135,6 +137,7 @@ def test_dask_local_cluster_gives_the_local_bytes(reference, tmp_path, capsys):
     assert "2/2" in capsys.readouterr().err  # the bar was fed through the distributed queue
 
 
+@pytest.mark.slow
 def test_a_task_that_fails_once_is_retried(reference, scheduler, tmp_path, monkeypatch):
     out = tmp_path / "out"
     marker = plant(out, "fail", 1)
@@ -148,6 +151,7 @@ def test_a_task_that_fails_once_is_retried(reference, scheduler, tmp_path, monke
     same_bytes(out, reference)
 
 
+@pytest.mark.slow
 def test_failures_past_the_retries_stop_the_run_naming_the_shard(scheduler, tmp_path, monkeypatch):
     out = tmp_path / "out"
     monkeypatch.setattr(generate, "make_shard", fail_once)
@@ -158,6 +162,7 @@ def test_failures_past_the_retries_stop_the_run_naming_the_shard(scheduler, tmp_
         )
 
 
+@pytest.mark.slow
 def test_a_killed_worker_is_rescheduled_and_the_run_matches(
     reference, scheduler, tmp_path, monkeypatch
 ):
@@ -170,6 +175,7 @@ def test_a_killed_worker_is_rescheduled_and_the_run_matches(
     assert not list(out.glob("*.tmp"))
 
 
+@pytest.mark.slow
 def test_a_worker_dying_every_time_stops_the_run_and_a_rerun_completes_it(
     reference, scheduler, tmp_path, monkeypatch
 ):
@@ -191,6 +197,7 @@ def test_a_worker_dying_every_time_stops_the_run_and_a_rerun_completes_it(
     validate(out)
 
 
+@pytest.mark.slow
 def test_a_worker_that_cannot_write_gives_one_error(scheduler, tmp_path):
     (tmp_path / "shard-00000.h5").mkdir()  # the worker's rename onto it fails, every time
     with pytest.raises(TaskFailed, match=r"shard 0 .* failed: 2 attempts.*on worker tcp://"):
@@ -210,6 +217,7 @@ BENCH += ["--points-per-part", "20", "--pictures", "0", "--no-progress", "--seed
 BENCH += ["--workers", "2"]
 
 
+@pytest.mark.slow
 def test_benchmark_on_a_cluster_equals_the_local_benchmark(scheduler, tmp_path):
     from benchmark.cli import main
 
@@ -308,6 +316,7 @@ def test_restore_malloc_thresholds_only_acts_when_the_variable_is_set(monkeypatc
     assert executors.restore_malloc_thresholds() is sys.platform.startswith("linux")
 
 
+@pytest.mark.slow
 def test_dask_local_retries_a_task_whose_worker_died_and_names_it(reference, tmp_path, monkeypatch):
     """dask-local's scheduler is this process's: a worker death comes back to the client,
     which logs it naming the shard and resubmits it."""

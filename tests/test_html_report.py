@@ -85,6 +85,7 @@ def cells(page: str, table_id: str) -> list[dict]:
     return [r for r in parser.rows if r["values"]]
 
 
+@pytest.mark.slow
 def test_report_numbers_equal_results_json(runs):
     out = runs / "random"
     page = (out / REPORT).read_text()
@@ -106,6 +107,7 @@ def test_report_numbers_equal_results_json(runs):
     assert found == conf
 
 
+@pytest.mark.slow
 def test_every_step_has_its_pictures(runs):
     out = runs / "random"
     df = read_per_part(out / "per_part.csv")
@@ -172,6 +174,7 @@ def test_step_pictures_are_the_images_of_the_run(track, noise):
         assert np.array_equal(images["cor"], shown), k  # it kept every pose
 
 
+@pytest.mark.slow
 def test_two_runs_side_by_side(runs, tmp_path):
     page = tmp_path / "cmp.html"
     r = CliRunner().invoke(
@@ -190,6 +193,7 @@ def test_two_runs_side_by_side(runs, tmp_path):
     assert 'data-filter="differ"' in text
 
 
+@pytest.mark.slow
 def test_runs_on_other_manuals_seeds_or_tracks_are_refused(runs, tmp_path):
     other = tmp_path / "seed2"
     bench(other, "identity", seed=2)
@@ -219,6 +223,7 @@ def test_runs_on_other_manuals_seeds_or_tracks_are_refused(runs, tmp_path):
     assert r.exit_code == 2 and "results.json: file not found" in r.output
 
 
+@pytest.mark.slow
 def test_missing_pictures_are_drawn_again(runs, tmp_path):
     copy = tmp_path / "run"
     shutil.copytree(runs / "identity", copy)
@@ -232,6 +237,7 @@ def test_missing_pictures_are_drawn_again(runs, tmp_path):
             ).read_bytes() == (f.read_bytes()), f.name
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(
     find_chromium() is None, reason="chromium is not installed: make system-deps (apt chromium)"
 )

@@ -26,6 +26,7 @@ def view():
     return step_views(frozenset())[0][0]
 
 
+@pytest.mark.slow
 def test_unbounded_allocation_stops_at_the_memory_limit(view):
     before = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
     grabber = SandboxedCorrector("hogs:Grabber", 64, memory_gib=1.0)

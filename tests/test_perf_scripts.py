@@ -21,6 +21,7 @@ def _load(name: str):
     return module
 
 
+@pytest.mark.slow
 def test_gpu_check_runs_on_cpu_and_reports_every_number(tmp_path):
     gpu_check = _load("gpu_check")
     args = ["--device", "cpu", "--config", "tiny", "--manuals", "1", "--steps", "3"]

@@ -63,6 +63,7 @@ SPECS = [
 TINY = ManualConfig(min_steps=3, max_steps=3, mean_steps=3, image_size=64)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("spec", SPECS)
 def test_same_assembler_spec_works_in_generate_and_bench(spec):
     config = GenerateConfig(

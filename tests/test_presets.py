@@ -41,6 +41,7 @@ def test_unknown_preset_is_a_user_error():
     assert result.exit_code == 2 and "Invalid value for '--preset'" in result.output
 
 
+@pytest.mark.slow
 def test_preset_sets_noise_and_prints_projection_first(tmp_path):
     out = tmp_path / "ds"
     args = ["generate", "--preset", "paper", "--manuals", "1", "--out", str(out)]

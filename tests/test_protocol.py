@@ -335,6 +335,7 @@ def test_writing_into_the_view_changes_nothing(manuals):
     assert m_identity == m_vandal
 
 
+@pytest.mark.slow
 def test_sandboxed_corrector_scores_as_in_process(manuals):
     for spec in ("random", "oracle"):
         r_in, df_in, m_in = run(manuals[:2], spec)

@@ -32,6 +32,8 @@ from legoeca.parts import default_catalog
 SIZE = 64
 HERE = Path(__file__).parent
 LINUX = sys.platform.startswith("linux")
+# each test starts sealed processes (over a minute of CPU for the file): all slow
+pytestmark = pytest.mark.slow
 
 
 def start_all(*args: tuple) -> list[SandboxedCorrector]:

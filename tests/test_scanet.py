@@ -207,6 +207,7 @@ def cached(data, config: ScanetConfig, split: str = "train") -> CachedExamples:
     return CachedExamples(prepare_cache(data, config, progress=False).folder, split)
 
 
+@pytest.mark.slow
 def test_one_batch_overfits(tiny_data, table):
     torch.manual_seed(0)
     config = ScanetConfig.from_dict(TINY)
@@ -226,6 +227,7 @@ def test_one_batch_overfits(tiny_data, table):
     assert losses[-1] < losses[0] / 10, losses
 
 
+@pytest.mark.slow
 def test_dataset_seats_come_from_the_true_shape_before(tiny_data, table):
     from legoeca.shards import open_dataset
 
@@ -621,6 +623,7 @@ def _log_rows(run):
         return list(csv.DictReader(f))
 
 
+@pytest.mark.slow
 def test_train_writes_checkpoints_logs_and_resumes_deterministically(
     trained, tiny_data, tiny_config, tmp_path
 ):
@@ -644,6 +647,7 @@ def test_train_writes_checkpoints_logs_and_resumes_deterministically(
     assert len(_log_rows(resumed)) == 2
 
 
+@pytest.mark.slow
 def test_train_errors_are_one_line(trained, tiny_data, tiny_config, tmp_path):
     runner = CliRunner()
     base = ["train", "scanet", "--data", str(tiny_data), "--no-progress"]
@@ -661,6 +665,7 @@ def test_train_errors_are_one_line(trained, tiny_data, tiny_config, tmp_path):
         check_split(tiny_data, "test")
 
 
+@pytest.mark.slow
 def test_bench_run_scanet_end_to_end(trained, tmp_path):
     runner = CliRunner()
     assert "scanet" in runner.invoke(bench, ["list"]).output
@@ -702,6 +707,7 @@ def test_bench_run_scanet_end_to_end(trained, tmp_path):
     assert res.exit_code == 2 and "option 'threshold'" in res.output
 
 
+@pytest.mark.slow
 def test_shipped_weights_load_and_run_end_to_end(tmp_path):
     """No --checkpoint: the shipped weights, with their card's policy and threshold, recorded
     in results.json."""

@@ -28,6 +28,9 @@ from legoeca.parts import default_catalog
 from legoeca.shards import open_dataset
 from legoeca.shards.writer import sha256_file
 
+# every test reads the module's prepared cache (a dataset and its preparation): all slow
+pytestmark = pytest.mark.slow
+
 
 @pytest.fixture(scope="module")
 def data(tmp_path_factory) -> Path:

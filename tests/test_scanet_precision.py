@@ -134,6 +134,7 @@ def test_forward_and_backward_under_bf16_autocast(name):
     assert float(step["terms"]["loss"].detach()) > 0 and step["grads_finite"]
 
 
+@pytest.mark.slow
 def test_paper_under_bf16_autocast():
     """Every width and depth of `paper`, at a 32 px input (`reduced`) with one example of one
     part in eval mode (BatchNorm then needs no batch): CPU bfloat16 convolutions have no fast
@@ -144,6 +145,7 @@ def test_paper_under_bf16_autocast():
     assert step["grads_finite"]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", [n for n in config_names() if paper_sized(n) and n != "paper"])
 def test_paper_ablations_under_bf16_autocast(name):
     """As `paper`, with the shape encoders and the hourglass frozen: the backward pass then

@@ -23,7 +23,11 @@ import pytest
 HERE = Path(__file__).resolve().parent
 POSE_ROUTES = ("gc", "frames", "renderer", "files", "seeds")
 TOKEN_ROUTES = ("proc_tokens", "env_tokens", "argv_tokens", "mem_tokens")
-pytestmark = pytest.mark.skipif(not sys.platform.startswith("linux"), reason="namespaces")
+# two whole benchmark runs in subprocesses behind the module's fixture: slow
+pytestmark = [
+    pytest.mark.skipif(not sys.platform.startswith("linux"), reason="namespaces are Linux only"),
+    pytest.mark.slow,
+]
 
 
 def bench(out: Path, isolation: str, seed: int, token: str) -> tuple[pd.DataFrame, dict, dict]:

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import json
 
+import pytest
 from click.testing import CliRunner
 
 from benchmark.cli import main
@@ -22,6 +23,7 @@ def _run(tmp_path, name, *options):
     return res, out
 
 
+@pytest.mark.slow
 def test_a_third_party_corrector_gets_its_options(tmp_path):
     res, out = _run(tmp_path, "moved", "-o", "dx=1", "-o", "status=correct")
     assert res.exit_code == 0, res.output

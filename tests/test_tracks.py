@@ -31,6 +31,7 @@ PER_PART_BEFORE_TRACKS = "2fe05c7e7acaa7975ba94676f6bde45df7aaaba62af11c8d4ebaed
 RARE_KINDS = ("tile", "round", "jumper", "corner")
 
 
+@pytest.mark.slow
 def test_eca_with_todays_noise_is_todays_default_run(tmp_path):
     args = ["run", "identity", "--track", "eca", "--noise", "gaussian:sigma=40"]
     result = CliRunner().invoke(main, [*args, "--out", str(tmp_path), *ONE_MANUAL])

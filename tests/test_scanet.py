@@ -208,6 +208,7 @@ def cached(data, config: ScanetConfig, split: str = "train") -> CachedExamples:
     return CachedExamples(prepare_cache(data, config, progress=False).folder, split)
 
 
+@pytest.mark.slow
 def test_one_batch_overfits(tiny_data, table):
     torch.manual_seed(0)
     config = ScanetConfig.from_dict(TINY)
@@ -227,6 +228,7 @@ def test_one_batch_overfits(tiny_data, table):
     assert losses[-1] < losses[0] / 10, losses
 
 
+@pytest.mark.slow
 def test_dataset_seats_come_from_the_true_shape_before(tiny_data, table):
     from legoeca.shards import open_dataset
 
@@ -622,6 +624,7 @@ def _log_rows(run):
         return list(csv.DictReader(f))
 
 
+@pytest.mark.slow
 def test_train_writes_checkpoints_logs_and_resumes_deterministically(
     trained, tiny_data, tiny_config, tmp_path
 ):
@@ -645,6 +648,7 @@ def test_train_writes_checkpoints_logs_and_resumes_deterministically(
     assert len(_log_rows(resumed)) == 2
 
 
+@pytest.mark.slow
 def test_train_errors_are_one_line(trained, tiny_data, tiny_config, tmp_path):
     runner = CliRunner()
     base = ["train", "scanet", "--data", str(tiny_data), "--no-progress"]
@@ -662,6 +666,7 @@ def test_train_errors_are_one_line(trained, tiny_data, tiny_config, tmp_path):
         check_split(tiny_data, "test")
 
 
+@pytest.mark.slow
 def test_bench_run_scanet_end_to_end(trained, tmp_path):
     runner = CliRunner()
     assert "scanet" in runner.invoke(bench, ["list"]).output
@@ -703,6 +708,7 @@ def test_bench_run_scanet_end_to_end(trained, tmp_path):
     assert res.exit_code == 2 and "option 'threshold'" in res.output
 
 
+@pytest.mark.slow
 def test_shipped_weights_load_and_run_end_to_end(tmp_path):
     """No --checkpoint: the shipped weights, with their card's policy and threshold, recorded
     in results.json."""

@@ -32,6 +32,7 @@ PER_PART_BEFORE_TRACKS = "2fe05c7e7acaa7975ba94676f6bde45df7aaaba62af11c8d4ebaed
 RARE_KINDS = ("tile", "round", "jumper", "corner")
 
 
+@pytest.mark.slow
 def test_eca_with_todays_noise_is_todays_default_run(tmp_path):
     args = ["run", "identity", "--track", "eca", "--noise", "gaussian:sigma=40"]
     result = CliRunner().invoke(main, [*args, "--out", str(tmp_path), *ONE_MANUAL])
@@ -169,10 +170,11 @@ def test_list_shows_the_tracks():
     )
 
 
-def test_tracks_are_declared():
-    assert set(TRACKS) == {"eca", "unseen", "style"}
-    assert get_track("eca").style == "plain" and get_track("style").style == "booklet"
-    assert get_track("style").manual_config == get_track("eca").manual_config
+def test_style_runs_the_eca_manuals():
+    """The style track changes the drawing only (test_style_track_shows_the_corrector_...)."""
+    eca, style = get_track("eca"), get_track("style")
+    made = [t.generated(2, 4, t.generator_config(2, 3)) for t in (eca, style)]
+    assert [m.to_json() for m in made[0]] == [m.to_json() for m in made[1]]
 
 
 def test_each_track_runs_at_its_own_calibrated_noise_unless_told():

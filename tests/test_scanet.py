@@ -6,6 +6,7 @@ from __future__ import annotations
 import csv
 import dataclasses
 import json
+import math
 
 import numpy as np
 import pytest
@@ -713,7 +714,10 @@ def test_shipped_weights_load_and_run_end_to_end(tmp_path):
     path = shipped.weights_path()
     assert hashlib.sha256(path.read_bytes()).hexdigest() == card["sha256"]
     model, state = load_model(path, torch.device("cpu"))
-    assert "optimizer" not in state and model.config.to_dict() == card["config"]
+    # the card's config as trained; keys newer than the weights load at their defaults, which
+    # keep the recipe they were trained with (docs/models/scanet.md "Deviations")
+    assert "optimizer" not in state and model.config == ScanetConfig.from_dict(card["config"])
+    assert not model.config.status_evidence and model.config.select == "loss"
     assert card["policy"] in ("paper", "seat-position", "seat-check", "seats")
     args = ["run", "scanet", "--manuals", "1", "--min-steps", "2", "--max-steps", "2"]
     args += ["--image-size", "64", "--points-per-part", "20", "--pictures", "0", "--no-progress"]
@@ -730,3 +734,76 @@ def test_shipped_weights_load_and_run_end_to_end(tmp_path):
     assert res.exit_code == 0, res.output
     chosen = json.loads((tmp_path / "p" / "results.json").read_text())["config"]
     assert chosen["corrector_options"]["policy"] == "paper"
+
+
+def test_log_has_the_status_auc_and_the_checkpoint_the_train_status_counts(trained, tiny_data):
+    rows = _log_rows(trained)
+    assert float(rows[0]["val_best_acc"]) >= float(rows[0]["val_paper_acc"])
+    state = load_checkpoint(trained / "last.pt")
+    config = ScanetConfig.from_dict(TINY)
+    folder = prepare_cache(tiny_data, config, progress=False).folder
+    splits = {s: CachedExamples(folder, s) for s in ("train", "val")}
+    status = {s: torch.cat([d[k]["status"] for k in range(len(d))]) for s, d in splits.items()}
+    counts = torch.bincount(status["train"], minlength=4).tolist()
+    assert state["dataset"]["status_counts"] == counts
+    auc = float(rows[0]["val_status_auc"])
+    if len(set((status["val"] > 0).tolist())) == 2:
+        assert 0.0 <= auc <= 1.0
+    else:  # a val split of one kind has no AUC
+        assert math.isnan(auc)
+
+
+def test_tune_decides_as_the_benchmark_corrector_on_the_same_inputs(trained, tiny_data):
+    """tune's sweep (and the val accuracies) and the corrector share the decision code: on
+    every val example, at thresholds on both sides of 0.5, the same (status, pose) per part."""
+    from benchmark.correctors.base import CorrectorEnv
+    from benchmark.scanet.corrector import ScanetCorrector
+    from benchmark.scanet.engine import Loop, val_parts
+    from benchmark.scanet.tune import tune
+
+    result = tune(trained / "best.pt", tiny_data, loop=Loop(torch.device("cpu")), progress=False)
+    assert {r["threshold"] for r in result["rows"]} >= {None, 0.1, 0.3, 0.5, 0.9}
+    model, _ = load_model(trained / "best.pt", torch.device("cpu"))
+    folder = prepare_cache(tiny_data, model.config, progress=False).folder
+    val = CachedExamples(folder, "val")
+    one = dataclasses.replace(model.config, batch_size=1)  # the corrector's batch: one example
+    parts, _ = val_parts(model, val, one, Loop(torch.device("cpu")))
+    catalog = default_catalog()
+    checked = 0
+    for policy, threshold in [("paper", None), ("paper", 0.1), ("seat-check", 0.3), ("seats", 0.9)]:
+        options = {"checkpoint": str(trained / "best.pt"), "policy": policy}
+        if threshold is not None:
+            options["threshold"] = threshold
+        corrector = ScanetCorrector(CorrectorEnv(object(), catalog, 64, options))
+        at = 0
+        for k in range(len(val)):
+            item = val[k]
+            n = len(item["part_type"])
+            mine = parts[at : at + n]
+            at += n
+            decided = corrector.decide(item, [v.part for v in mine], [v.current for v in mine])
+            tuned = [correct_part(v.part, v.current, v.heads, threshold, policy) for v in mine]
+            assert decided == tuned, (policy, threshold, k)
+            checked += n
+    assert at == len(parts) and checked > 0
+
+
+@pytest.mark.parametrize("select, best_epoch", [("policy", 2), ("loss", 1)])
+def test_best_checkpoint_follows_the_configs_selection(
+    select, best_epoch, tiny_data, tiny_config, tmp_path, monkeypatch
+):
+    """Planted val rows: epoch 2 has the lowest loss, epoch 3 the best policy accuracy."""
+    from benchmark.scanet import train as train_module
+    from benchmark.scanet.engine import EVAL_COLUMNS
+
+    planted = iter([(1.0, 0.50), (0.5, 0.40), (2.0, 0.60)])
+
+    def evaluate(*args, **kwargs):
+        loss, acc = next(planted)
+        return {**dict.fromkeys(EVAL_COLUMNS, 0.5), "val_loss": loss, "val_best_acc": acc}
+
+    monkeypatch.setattr(train_module, "evaluate", evaluate)
+    config = dataclasses.replace(load_config(str(tiny_config)), select=select)
+    train(TrainOptions(tiny_data, config, tmp_path, epochs=3, progress=False))
+    assert load_checkpoint(tmp_path / "best.pt")["epoch"] == best_epoch
+    assert load_checkpoint(tmp_path / "last.pt")["epoch"] == 2

@@ -31,7 +31,21 @@ SWITCHES = {  # every switch at its default
     "part_code": "mean",
     "part_types": 5,
     "positions": "input",
+    # the recipe's mends (docs/models/scanet.md "Deviations"), and the loss weights `small` changed
+    "status_evidence": False,
+    "rotation_seat": "assembler",
+    "status_weighting": "none",
+    "status_correct_share": 0.4,
+    "select": "loss",
+    "warmup": 0,
+    "schedule": "constant",
+    "lr_drop": 0,
+    "lr_decay": 0.1,
+    "clip": 0.0,
+    "alpha": 1.0,
+    "gamma": 0.5,
 }
+RECIPE = ("alpha", "gamma")  # keys older than the switches, kept in a saved config
 # sha256 of the state_dict's "name:shape" lines, computed with the code before the switches
 TREES = {
     "tiny": "6baaa1296e61c90220fa1b9e37b0cfacef0cccd54e1b86ac2e4ba5045fd1dd16",
@@ -74,7 +88,7 @@ def test_default_switches_keep_todays_module_tree(name):
 
 @pytest.mark.parametrize("name", sorted(FORWARD))
 def test_default_switches_keep_todays_numerics(name):
-    config = load_config(name)
+    config = dataclasses.replace(load_config(name), **SWITCHES)
     model = build(config).train()
     batch = hand_batch(config, table(config))
     with torch.no_grad():
@@ -84,13 +98,16 @@ def test_default_switches_keep_todays_numerics(name):
     got = [float(last[k][m].double().abs().sum()) for k in HEADS[:-1]]
     got.append(float(last["seats"][batch["seat_mask"]].double().abs().sum()))
     np.testing.assert_allclose(got, sums, rtol=1e-4)
-    np.testing.assert_allclose(float(scanet_loss(outputs, batch, config)["loss"]), loss, rtol=1e-5)
+    # the batch's seat targets as they are, as the loss read them before `rotation_seat`
+    as_given = dataclasses.replace(config, rotation_seat="true")
+    got_loss = float(scanet_loss(outputs, batch, as_given)["loss"])
+    np.testing.assert_allclose(got_loss, loss, rtol=1e-5)
 
 
 def test_a_config_saved_before_the_switches_loads_as_the_same_config():
     for name in ("tiny", "small"):
-        config = load_config(name)
-        old = {k: v for k, v in config.to_dict().items() if k not in SWITCHES}
+        config = dataclasses.replace(load_config(name), **SWITCHES)
+        old = {k: v for k, v in config.to_dict().items() if k not in SWITCHES or k in RECIPE}
         assert ScanetConfig.from_dict(old) == config
         assert ScanetConfig.from_dict(old).to_dict() == config.to_dict()
 

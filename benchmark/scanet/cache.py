@@ -41,7 +41,7 @@ from .config import ScanetConfig
 from .data import PER_PART, PER_SEAT, PartTable, pixel_index, prepare_stored
 
 CACHE_FORMAT = "legoeca-scanet-cache"
-CACHE_VERSION = 1
+CACHE_VERSION = 2  # 2: seat_target is the true pose's row for rotation-only errors too
 CACHE_JSON = "cache.json"
 #: the config keys that shape a prepared example; any other key may change between runs
 INPUT_KEYS = ("image_size", "crop_size", "voxel_pool", "project_stride", "max_seats", "colour_blur")
@@ -366,3 +366,17 @@ class CachedExamples(Dataset):
             full[mask] = values
             item[key] = torch.from_numpy(full)
         return item
+
+    def status_counts(self, classes: int) -> np.ndarray:
+        """The split's parts per true status (classes,), read from the parts tables alone
+        (what a class-weighted status loss weighs, `loss.status_weights`)."""
+        counts = np.zeros(classes, np.int64)
+        for shard in np.unique(self.index[:, 0]):
+            f = self._files[int(shard)]
+            rows = self.index[self.index[:, 0] == shard, 1]
+            start, n = f["examples"]["part_start"][:], f["examples"]["n_parts"][:]
+            status = f["parts"]["status"][:]
+            for row in rows:
+                a = int(start[row])
+                counts += np.bincount(status[a : a + int(n[row])], minlength=classes)[:classes]
+        return counts

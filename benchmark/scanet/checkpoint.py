@@ -146,7 +146,8 @@ def make_checkpoint(
         "epoch": epoch,
         "seed": seed,
         "history": history,
-        "best_val_loss": best,
+        "best_score": best,  # train.selection_score of best.pt's epoch
+        "best_val_loss": min((float(r["val_loss"]) for r in history), default=float("inf")),
         "dataset": dataset,
         "run": dict(run or {}),
         "versions": versions(),

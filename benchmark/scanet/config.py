@@ -21,6 +21,10 @@ CHOICES = {
     "query_voxels": ("yaw", "canonical", "posed"),
     "part_code": ("mean", "concat"),
     "positions": ("input", "every-layer"),
+    "status_weighting": ("none", "balanced", "share"),
+    "rotation_seat": ("assembler", "true"),
+    "select": ("loss", "policy"),
+    "schedule": ("constant", "step", "cosine"),
 }
 
 
@@ -61,6 +65,10 @@ class ScanetConfig:
     part_code: str = "mean"  # the bottleneck's part-type code: "mean" or "concat" (unique types)
     part_types: int = 5  # type slots of "concat" (the reference's 5)
     positions: str = "input"  # the sine encodings: "input" (added once) or "every-layer" (DETR's)
+    # the recipe's mends (docs/models/scanet.md "Deviations"); the defaults keep the recipe the
+    # shipped weights were trained with, and `paper` keeps the paper's
+    status_evidence: bool = False  # the status head also reads the assembler pose's seat evidence
+    rotation_seat: str = "assembler"  # seat target of a rotation-only error: row 0, or the true yaw
     # training
     lr: float = 1e-3
     weight_decay: float = 1e-4
@@ -71,6 +79,14 @@ class ScanetConfig:
     beta: float = 1.0  # rotation loss weight
     gamma: float = 0.5  # status loss weight
     delta: float = 1.0  # seat loss weight
+    status_weighting: str = "none"  # status classes: unweighted, "balanced" or to a correct "share"
+    status_correct_share: float = 0.4  # the correct share "share" weights the train split to
+    select: str = "loss"  # best.pt: the lowest val loss, or the best val "policy" accuracy
+    warmup: int = 0  # optimiser steps of linear learning-rate warm-up
+    schedule: str = "constant"  # after warm-up: "constant", "step" (x lr_decay) or "cosine" (to 0)
+    lr_drop: int = 0  # "step": the epochs after which the rate is multiplied by lr_decay
+    lr_decay: float = 0.1
+    clip: float = 0.0  # gradient-norm clipping (0: none)
     threads: int = 2  # torch CPU threads (fixed, for determinism)
 
     def __post_init__(self) -> None:
@@ -99,6 +115,14 @@ class ScanetConfig:
         for name, allowed in CHOICES.items():
             if getattr(self, name) not in allowed:
                 problems.append(f"{name} {getattr(self, name)!r} is not one of {allowed}")
+        if not isinstance(self.status_evidence, bool):
+            problems.append(f"status_evidence {self.status_evidence!r} must be true or false")
+        if not 0.0 < self.status_correct_share < 1.0:
+            problems.append(f"status_correct_share {self.status_correct_share} must be in (0, 1)")
+        if self.warmup < 0 or self.lr_drop < 0 or self.clip < 0 or self.lr_decay <= 0:
+            problems.append("warmup, lr_drop and clip must be >= 0 and lr_decay > 0")
+        if self.schedule == "step" and self.lr_drop < 1:
+            problems.append("schedule 'step' needs lr_drop >= 1 (the epoch of the drop)")
         if self.part_types < 1:
             problems.append(f"part_types {self.part_types} must be >= 1")
         if len(self.hourglass) < 2 or self.stacks < 1 or self.decoder_layers < 1:

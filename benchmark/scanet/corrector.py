@@ -84,6 +84,13 @@ class ScanetCorrector:
             part_ids=[p.part_id for p in view.parts],
             predicted=[p.pose for p in view.parts],
         )
+        parts = [catalog[p.part_id] for p in view.parts]
+        return self.decide(item, parts, [p.pose for p in view.parts])
+
+    def decide(self, item: dict, parts: list, poses: list) -> list[Decision]:
+        """The decisions for one prepared example (`data.prepare`) whose parts are `parts` at
+        the assembler's `poses`: one forward pass, then the policy (`policy.correct_parts`,
+        the code `tune` and the val accuracies decide with)."""
         batch = {k: v.to(self.device) for k, v in collate([item]).items()}
         # NNPACK cannot start inside the sandbox (it reads the CPU topology the seal hides) and
         # would warn on every convolution; torch falls back to its other CPU convolution kernels
@@ -95,7 +102,5 @@ class ScanetCorrector:
             last = self.model(batch)[-1]
         probs = {k: v.float().softmax(-1).cpu().numpy() for k, v in last.items()}
         seats, seat_mask = item["seats"][None].numpy(), item["seat_mask"][None].numpy()
-        heads = [part_heads(probs, seats, seat_mask, 0, i) for i in range(len(view.parts))]
-        parts = [catalog[p.part_id] for p in view.parts]
-        poses = [p.pose for p in view.parts]
+        heads = [part_heads(probs, seats, seat_mask, 0, i) for i in range(len(parts))]
         return correct_parts(parts, poses, heads, self.threshold, self.policy)

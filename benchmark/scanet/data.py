@@ -8,7 +8,10 @@ cell centre projects, -1 outside); per part `part_type`, `part_yaw` (P,) int64, 
 (its position bins), `part_uv` (P, 2) float32 (its reference point: where the centre of the
 part at that pose falls in the image, in [-1, 1] inside the view); per part and seat the
 `seat_tensors` (its seats on the shape before the step); and, when labelled, the `correct`
-poses (P, 4), the `status`, `rotation`, `seat_target` (P,) and `position` (P, 3) targets.
+poses (P, 4), the `status`, `rotation`, `seat_target` (P,) and `position` (P, 3) targets. The
+`seat_target` is the row of the true pose among the part's seats (row 0 for a correct part, the
+true yaw at the same position for a rotation-only error, -1 when the true pose is no seat);
+the loss may train rotation-only errors on row 0 instead (`loss.seat_targets`).
 """
 
 from __future__ import annotations
@@ -218,7 +221,7 @@ def prepare(
         item["position"] = _bins(correct)
         item["seat_target"] = torch.tensor(
             [
-                0 if STATUSES[st] in ("correct", "rotation") else seat_index(t, p, c)
+                0 if STATUSES[st] == "correct" else seat_index(t, p, c)
                 for t, p, c, st in zip(seats, parts, correct, statuses, strict=True)
             ],
             dtype=torch.int64,

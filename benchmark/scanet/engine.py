@@ -1,13 +1,15 @@
 """One training epoch and one evaluation of SCANet, over prepared examples read by a torch
 DataLoader (docs/models/scanet.md, "Training"): batches in a seeded order that does not depend on
 the number of loader workers, pinned memory and non-blocking copies on CUDA, and no host-device
-sync inside the loop (the loss is summed on the device and read once per epoch)."""
+sync inside the loop (the loss is summed on the device and read once per epoch). The val
+policy accuracies use the benchmark corrector's own decision code (`policy.correct_part`)."""
 
 from __future__ import annotations
 
 import math
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -27,14 +29,18 @@ from .policy import POLICIES, best_position, best_seat, correct_part, part_heads
 
 #: the val accuracy column of each policy
 POLICY_COLUMNS = {name: f"val_{name.replace('-', '_')}_acc" for name in POLICIES}
+#: the thresholds `tune` and the per-epoch selection sweep, both sides of 0.5 (None: argmax)
+THRESHOLDS = (None, 0.05, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 0.95)
 EVAL_COLUMNS = (
     "val_loss",
     "val_status_acc",
+    "val_status_auc",
     "val_majority_acc",
     "val_position_acc_wrong",
     "val_rotation_acc_wrong",
     "val_seat_acc_wrong",
     *POLICY_COLUMNS.values(),
+    "val_best_acc",
     "val_assembler_acc",
 )
 
@@ -96,8 +102,13 @@ def train_one_epoch(
     label: str = "epoch",
     progress: bool = True,
     max_steps: int | None = None,
+    lr_at: Callable[[int], float] | None = None,
+    status_weight: list[float] | None = None,
 ) -> EpochStats:
-    """One pass over `dataset` in the seeded order, AdamW with gradient accumulation."""
+    """One pass over `dataset` in the seeded order, AdamW with gradient accumulation; the
+    rate of the epoch's k-th optimiser step is `lr_at(k)` (the optimiser's own without),
+    gradients clipped to norm `config.clip` (when > 0); the status classes weighted by
+    `status_weight` (`loss.status_weights`)."""
     from tqdm import tqdm
 
     model.train()
@@ -115,15 +126,22 @@ def train_one_epoch(
     optimiser.zero_grad(set_to_none=True)
     t0 = time.perf_counter()
     ready = time.perf_counter()
+    steps = 0
     for i, cpu_batch in enumerate(loader(dataset, batches, loop)):
         waited += time.perf_counter() - ready
         batch = _move(cpu_batch, loop.device)
         n = len(batches[i])
         with autocast(loop.device, loop.precision):
-            loss = scanet_loss(model(batch), batch, config)["loss"]
+            loss = scanet_loss(model(batch), batch, config, status_weight)["loss"]
         (loss / config.accumulate).backward()
         if (i + 1) % config.accumulate == 0 or i + 1 == len(batches):
+            if lr_at is not None:
+                for group in optimiser.param_groups:
+                    group["lr"] = lr_at(steps)
+            if config.clip > 0:
+                torch.nn.utils.clip_grad_norm_(model.parameters(), config.clip)
             optimiser.step()
+            steps += 1
             optimiser.zero_grad(set_to_none=True)
         total += loss.detach().float() * n
         seen += n
@@ -152,9 +170,11 @@ class ValPart:
 
 
 @torch.no_grad()
-def val_parts(model: Scanet, dataset, config: ScanetConfig, loop: Loop):
+def val_parts(
+    model: Scanet, dataset, config: ScanetConfig, loop: Loop, status_weight=None
+) -> tuple[list[ValPart], float]:
     """The last decoder layer's outputs on every real part of `dataset`, in order, and the
-    mean val loss: (list of ValPart, loss)."""
+    mean val loss (status classes weighted by `status_weight`): (list of ValPart, loss)."""
     model.eval()
     catalog = default_catalog()
     losses, n_batches, out = 0.0, 0, []
@@ -163,7 +183,7 @@ def val_parts(model: Scanet, dataset, config: ScanetConfig, loop: Loop):
         batch = _move(cpu_batch, loop.device)
         with autocast(loop.device, loop.precision):
             outputs = model(batch)
-        losses += float(scanet_loss(outputs, batch, config)["loss"])
+        losses += float(scanet_loss(outputs, batch, config, status_weight)["loss"])
         n_batches += 1
         last = {k: v.float().softmax(-1).cpu().numpy() for k, v in outputs[-1].items()}
         cpu = {k: cpu_batch[k].numpy() for k in keys}
@@ -193,11 +213,38 @@ def policy_accuracy(parts: list[ValPart], policy: str, threshold: float | None =
     return right / max(len(parts), 1)
 
 
-def evaluate(model: Scanet, dataset, config: ScanetConfig, loop: Loop) -> dict:
+def sweep(
+    parts: list[ValPart], thresholds: tuple[float | None, ...] = THRESHOLDS
+) -> tuple[list[dict], dict]:
+    """Val accuracy of every (policy, threshold), and the best pair (ties to the earlier
+    listed: no threshold first): what `tune` chooses and `select: policy` selects by."""
+    rows = [
+        {"policy": p, "threshold": t, "val_acc": policy_accuracy(parts, p, t)}
+        for p in POLICIES
+        for t in thresholds
+    ]
+    return rows, max(rows, key=lambda r: r["val_acc"])  # max keeps the first of equal ones
+
+
+def auc(scores: np.ndarray, positive: np.ndarray) -> float:
+    """The area under the ROC curve of `scores` for the `positive` rows (Mann-Whitney, ties
+    counted half); NaN without both kinds of rows."""
+    scores, positive = np.asarray(scores, float), np.asarray(positive, bool)
+    n_pos, n_neg = int(positive.sum()), int((~positive).sum())
+    if n_pos == 0 or n_neg == 0:
+        return math.nan
+    _, inverse, counts = np.unique(scores, return_inverse=True, return_counts=True)
+    ends = np.cumsum(counts)
+    ranks = (ends - (counts - 1) / 2.0)[inverse]  # average 1-based ranks of tied scores
+    return float((ranks[positive].sum() - n_pos * (n_pos + 1) / 2.0) / (n_pos * n_neg))
+
+
+def evaluate(model: Scanet, dataset, config: ScanetConfig, loop: Loop, status_weight=None) -> dict:
     """Val loss and accuracies of the last decoder layer: status next to the majority-class
-    share; SimCC position, best seat and rotation on the parts wrong there; the share of parts
-    each policy leaves correct, next to the assembler's share (`EVAL_COLUMNS`)."""
-    parts, loss = val_parts(model, dataset, config, loop)
+    share, and the AUC of the status head's P(not correct) for the wrong parts; SimCC
+    position, best seat and rotation on the parts wrong there; the share of parts each policy
+    leaves correct, the best of the `sweep`, next to the assembler's share (`EVAL_COLUMNS`)."""
+    parts, loss = val_parts(model, dataset, config, loop, status_weight)
     n = max(len(parts), 1)
     counts = dict.fromkeys(range(len(STATUSES)), 0)
     hit = dict.fromkeys(("status", "pos", "pos_n", "seat", "rot", "rot_n"), 0)
@@ -216,14 +263,17 @@ def evaluate(model: Scanet, dataset, config: ScanetConfig, loop: Loop) -> dict:
         if status in ("rotation", "both"):
             hit["rot_n"] += 1
             hit["rot"] += int(np.argmax(v.heads.rotation)) == fold_yaw(v.part, v.correct.yaw)
+    wrong = np.array([v.truth != 0 for v in parts], bool)
     row = {
         "val_loss": loss,
         "val_status_acc": hit["status"] / n,
+        "val_status_auc": auc([1.0 - float(v.heads.status[0]) for v in parts], wrong),
         "val_majority_acc": max(counts.values()) / n,
         "val_position_acc_wrong": hit["pos"] / hit["pos_n"] if hit["pos_n"] else math.nan,
         "val_rotation_acc_wrong": hit["rot"] / hit["rot_n"] if hit["rot_n"] else math.nan,
         "val_seat_acc_wrong": hit["seat"] / hit["pos_n"] if hit["pos_n"] else math.nan,
         **{column: policy_accuracy(parts, name) for name, column in POLICY_COLUMNS.items()},
+        "val_best_acc": sweep(parts)[1]["val_acc"],
         "val_assembler_acc": counts[0] / n,
     }
     return {k: float(v) for k, v in row.items()}

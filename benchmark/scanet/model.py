@@ -175,7 +175,13 @@ class Scanet(nn.Module):
         )
         self.decoder_norm = nn.LayerNorm(c.d_model)
         # component pose corrector
-        self.status_head = _mlp(c.d_model, c.d_model, N_STATUS)
+        # with `status_evidence` (a mend, docs/models/scanet.md "Deviations") the status head also
+        # reads the seat evidence of the assembler's own pose: its seat feature (the manual's
+        # and the render's colours there) and the seat head's log-probability of keeping it
+        if c.status_evidence:
+            self.evidence = nn.Linear(c.d_model + 1, c.d_model)
+        status_in = (2 if c.status_evidence else 1) * c.d_model
+        self.status_head = _mlp(status_in, c.d_model, N_STATUS)
         self.rotation_head = _mlp(c.d_model, c.d_model, N_YAWS)
         # relative to the assembler's bin (our addition, docs/models/scanet.md)
         self.position_head = _mlp(c.d_model, c.d_model, 3 * (2 * GRID - 1))
@@ -325,11 +331,16 @@ class Scanet(nn.Module):
         rel = self.position_head(x).reshape(*x.shape[:2], 3, 2 * GRID - 1)
         pos = relative_to_absolute(rel, batch["predicted_bins"])
         seat = self.seat_score(self.seat_query(x)[:, :, None] + seats)[..., 0]
+        seat = seat.masked_fill(~batch["seat_mask"], SEAT_PAD)
+        status_in = x
+        if self.config.status_evidence:
+            keep = seat.float().log_softmax(-1)[..., :1].to(seats.dtype)
+            status_in = torch.cat([x, self.evidence(torch.cat([seats[:, :, 0], keep], -1))], -1)
         return {
-            "status": self.status_head(x),
+            "status": self.status_head(status_in),
             "rotation": self.rotation_head(x),
             "x": pos[:, :, 0],
             "y": pos[:, :, 1],
             "z": pos[:, :, 2],
-            "seats": seat.masked_fill(~batch["seat_mask"], SEAT_PAD),
+            "seats": seat,
         }

@@ -3,8 +3,9 @@
 The dataset's train and val examples are prepared once into a cache (`cache.py`; made here on
 first use). Each epoch is a seeded shuffle of the train split (`engine.train_one_epoch`), then
 the val split (`engine.evaluate`). `RUN/log.csv`, `RUN/curves.png` and `RUN/last.pt` are
-rewritten after every epoch (the checkpoint atomically), `RUN/best.pt` when the val loss is the
-lowest so far. `--resume` continues from `RUN/last.pt`, bit for bit on CPU.
+rewritten after every epoch (the checkpoint atomically), `RUN/best.pt` when the epoch is the
+best so far by the config's `select` (`selection_score`). `--resume` continues from
+`RUN/last.pt`, bit for bit on CPU.
 """
 
 from __future__ import annotations
@@ -34,7 +35,9 @@ from .checkpoint import (
 )
 from .config import ScanetConfig
 from .data import check_split
-from .engine import EVAL_COLUMNS, Loop, evaluate, train_one_epoch
+from .engine import EVAL_COLUMNS, Loop, batches_of, evaluate, train_one_epoch
+from .loss import status_weights
+from .schedule import lr_factor, optimiser_steps
 
 LOG_COLUMNS = ("epoch", "train_loss", *EVAL_COLUMNS, "seconds", "data_wait_share")
 
@@ -78,6 +81,15 @@ def _check_same_config(config: ScanetConfig, state: dict, path: Path) -> None:
         )
 
 
+def selection_score(row: dict, config: ScanetConfig) -> float:
+    """How good an epoch's val row is for `best.pt` (higher is better): minus the val loss
+    (`select: loss`, the reference code's), or the best val share of parts left correct over
+    the policies and thresholds `tune` sweeps (`select: policy`, what the benchmark rewards)."""
+    if config.select == "policy":
+        return float(row["val_best_acc"])
+    return -float(row["val_loss"])
+
+
 def _seed_everything(seed: int, config: ScanetConfig, device: torch.device) -> None:
     torch.manual_seed(seed)
     np.random.seed(seed % 2**32)
@@ -114,27 +126,32 @@ def train(opts: TrainOptions) -> list[dict]:
         model.parameters(), lr=config.lr, weight_decay=config.weight_decay
     )
     history: list[dict] = []
-    best = math.inf
+    best = -math.inf
     start = 0
     seed = opts.seed
     if state is not None:
         model.load_state_dict(state["model"])
         optimiser.load_state_dict(state["optimizer"])
         history = list(state["history"])
-        best = float(state["best_val_loss"])
+        best = float(state.get("best_score", -float(state["best_val_loss"])))
         start = int(state["epoch"]) + 1
         set_rng_state(state["rng"], device)
         seed = int(state["seed"])
     epochs = opts.epochs if opts.epochs is not None else config.epochs
     train_ds = CachedExamples(cache.folder, "train")
     val_ds = CachedExamples(cache.folder, "val")
+    counts = [int(c) for c in train_ds.status_counts(4)]
+    weight = status_weights(config, counts)
     meta = {
         "folder": str(data),
         "manifest_sha256": checksum,
         "part_crop": _part_crop(data),
         "train_examples": len(train_ds),
         "val_examples": len(val_ds),
+        "status_counts": counts,
     }
+    batches = len(batches_of(len(train_ds), config.batch_size, None))
+    steps = optimiser_steps(batches, config.accumulate)
     run = {
         "device": device.type,
         "precision": opts.precision,
@@ -152,15 +169,18 @@ def train(opts: TrainOptions) -> list[dict]:
             seed * 1_000_003 + epoch,
             f"epoch {epoch + 1}/{epochs}",
             opts.progress,
+            lr_at=lambda k, e=epoch: config.lr * lr_factor(config, e * steps + k, steps, epochs),
+            status_weight=weight,
         )
         row = {"epoch": epoch + 1, "train_loss": stats.loss}
-        row.update(evaluate(model, val_ds, config, loop))
+        row.update(evaluate(model, val_ds, config, loop, weight))
         row["seconds"] = time.perf_counter() - t0
         row["data_wait_share"] = stats.data_wait / max(stats.seconds, 1e-9)
         history.append(row)
         write_log(out, history)
-        improved = row["val_loss"] < best
-        best = min(best, row["val_loss"])
+        score = selection_score(row, config)
+        improved = score > best
+        best = max(best, score)
         ckpt = make_checkpoint(
             model, optimiser, config, epoch, seed, history, best, meta, device, run
         )

@@ -1,6 +1,7 @@
 """Choose SCANet's policy and threshold on the val split (docs/models/scanet.md, "Choosing the
-policy"): the share of val parts each policy leaves at the correct pose, at each threshold,
-from one pass of the trained model. The benchmark never informs this choice."""
+policy"): the share of val parts each policy leaves at the correct pose, at each threshold on
+both sides of 0.5, from one pass of the trained model, decided by the benchmark corrector's own
+code (`engine.sweep`). The benchmark never informs this choice."""
 
 from __future__ import annotations
 
@@ -12,10 +13,8 @@ from benchmark.errors import BenchError
 
 from .cache import CachedExamples, prepare_cache
 from .checkpoint import load_model, pick_device
-from .engine import Loop, policy_accuracy, val_parts
-from .policy import POLICIES
-
-THRESHOLDS = (None, 0.5, 0.6, 0.7, 0.8, 0.9, 0.95)
+from .engine import THRESHOLDS, Loop, sweep, val_parts
+from .loss import status_weights
 
 
 def tune(
@@ -33,13 +32,10 @@ def tune(
     if state["dataset"]["manifest_sha256"] != _manifest_sha(data):
         raise BenchError(f"{checkpoint}: trained on another dataset than {data}")
     folder = prepare_cache(data, model.config, cache, progress=progress).folder
-    parts, loss = val_parts(model, CachedExamples(folder, "val"), model.config, loop)
-    rows = [
-        {"policy": p, "threshold": t, "val_acc": policy_accuracy(parts, p, t)}
-        for p in POLICIES
-        for t in thresholds
-    ]
-    best = max(rows, key=lambda r: r["val_acc"])  # max keeps the first of equal ones
+    counts = state["dataset"].get("status_counts")
+    weight = status_weights(model.config, counts) if counts else None
+    parts, loss = val_parts(model, CachedExamples(folder, "val"), model.config, loop, weight)
+    rows, best = sweep(parts, thresholds)
     return {
         "checkpoint": str(checkpoint),
         "val_parts": len(parts),

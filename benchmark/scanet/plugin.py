@@ -89,9 +89,9 @@ def _train(job: TrainJob) -> str:
         last = history[-1]
         lines.append(
             f"epoch {last['epoch']}: val loss {last['val_loss']:.4f}, status acc "
-            f"{last['val_status_acc']:.3f} (majority {last['val_majority_acc']:.3f}), "
-            f"paper policy acc {last['val_paper_acc']:.3f} (assembler "
-            f"{last['val_assembler_acc']:.3f})"
+            f"{last['val_status_acc']:.3f} (majority {last['val_majority_acc']:.3f}, AUC "
+            f"{last['val_status_auc']:.3f}), paper policy acc {last['val_paper_acc']:.3f}, best "
+            f"{last['val_best_acc']:.3f} (assembler {last['val_assembler_acc']:.3f})"
         )
     lines.append(f"wrote {job.out}/last.pt, best.pt, log.csv, curves.png")
     return "\n".join(lines)

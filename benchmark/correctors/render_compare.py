@@ -64,6 +64,21 @@ class RenderCompareConfig:
     compare: str = "rgb"  # what is compared: raw RGB or style-robust features (features.py)
 
 
+@dataclass(frozen=True)
+class Scored:
+    """One part's search (``RenderCompareCorrector.scored``): the candidate rows
+    (hx, y, hz, yaw), their cheap dE, the indices of the finalists, the finalists' exact
+    (dE, pose), the current pose's exact dE and sprite, and the margin it must be beaten by."""
+
+    cands: np.ndarray
+    rough: np.ndarray
+    order: np.ndarray
+    finals: list[tuple[float, Pose]]
+    here: float
+    need: float
+    placed: Placed
+
+
 class RenderCompareCorrector:
     """Checks each part against the manual by rendering it and its alternatives."""
 
@@ -139,16 +154,27 @@ class RenderCompareCorrector:
     def _best(
         self, view: StepView, i: int, current: Pose, shape: Assembly, frame: _Frame
     ) -> Pose | None:
-        """The alternative that beats the current pose by the margin, else None.
+        """The alternative that beats the current pose by the margin, else None."""
+        scored = self.scored(view, i, current, shape, frame)
+        return None if scored is None else self.decide(scored, shape, view.parts[i].part_id)
 
-        A valid placement is preferred; a *loose* one (it overlaps nothing but does not lock
-        onto the predicted shape, typically because the part it sits on was misplaced in an
-        earlier step) is taken only if it beats the best valid one by a second margin."""
+    def scored(
+        self,
+        view: StepView,
+        i: int,
+        current: Pose,
+        shape: Assembly,
+        frame: _Frame,
+        cands: np.ndarray | None = None,
+    ) -> Scored | None:
+        """Part i's candidates (default: :meth:`_candidates`), their cheap scores, and the
+        finalists' and the current pose's exact dE; None when there is no candidate."""
         cfg = self.config
         cam = view.camera
         part_id, color = view.parts[i].part_id, view.parts[i].color
         part = shape.catalog[part_id]
-        cands = self._candidates(shape, part, current)
+        if cands is None:
+            cands = self._candidates(shape, part, current)
         if not len(cands):
             return None
         rough = np.full(len(cands), np.inf, np.float32)
@@ -166,14 +192,23 @@ class RenderCompareCorrector:
                 deltas[at] = _delta(placed, frame, cfg.depth_tol)
             return deltas[at], placed
 
-        scored = []
+        finals = []
         for idx in order:
             pose = Pose.from_half(*(int(v) for v in cands[idx]))
-            scored.append((delta(pose)[0], pose))
+            finals.append((delta(pose)[0], pose))
         here, placed = delta(current)
         need = cfg.margin * cfg.margin_unit * max(placed.sprite.size, 1)
+        return Scored(cands, rough, order, finals, here, need, placed)
+
+    def decide(self, scored: Scored, shape: Assembly, part_id: str) -> Pose | None:
+        """render-compare's rule on scored finalists: the best *valid* one if it beats the
+        current pose by the margin. A *loose* one (it overlaps nothing but does not lock onto
+        the predicted shape, typically because the part it sits on was misplaced in an
+        earlier step) is taken only if it beats the best valid one by a second margin."""
+        cfg = self.config
+        here, need = scored.here, scored.need
         valid = loose = None
-        for score, pose in sorted(scored, key=lambda s: (s[0], s[1])):
+        for score, pose in sorted(scored.finals, key=lambda s: (s[0], s[1])):
             if score > here - need or (valid is not None and loose is not None):
                 break
             reason = shape.check(part_id, pose)
@@ -210,15 +245,21 @@ class RenderCompareCorrector:
         return poses[poses[:, 1] >= 0]
 
     def _rough(
-        self, view: StepView, key: tuple[str, int, int], rows: np.ndarray, frame: _Frame
+        self,
+        view: StepView,
+        key: tuple[str, int, int],
+        rows: np.ndarray,
+        frame: _Frame,
+        samples: int | None = None,
     ) -> np.ndarray:
-        """Cheap dE of many candidates of one yaw: a pixel subsample, occlusion ignored.
+        """Cheap dE of many candidates of one yaw: a pixel subsample (``samples`` pixels,
+        default ``sample_points``), occlusion ignored.
 
         Candidates that land on the same pixel offset are scored once."""
         sprite = self.sprites.get(view.camera, key)
         if not sprite.size:
             return np.zeros(len(rows), np.float32)
-        step = max(1, sprite.size // self.config.sample_points)
+        step = max(1, sprite.size // (samples or self.config.sample_points))
         ys, xs = (v[::step] for v in sprite.pixels)
         colors = sprite.color[ys, xs]  # (P, 3)
         px, _ = self.sprites.project(rows[:, :3] * np.array([10.0, 8.0, 10.0]))

@@ -1,0 +1,83 @@
+"""render-rank's candidates for one part (docs/models/render-rank.md, "Candidates").
+
+Three sets, merged: the current pose (row 0), render-compare's finalists, and a global sweep
+over every lattice position of the predicted shape's extent at the heights of its free studs
+and on the ground, every distinct yaw, scored by a coarse cheap pass and cut to the best few
+dozen, so that a part whose assembler pose is nowhere near the truth can still be found.
+Merging keys each pose by its lattice position and its yaw's symmetry class, so two
+candidates that the labeller would call the same pose are one row and labels never contradict.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from legoeca.assembly import Assembly, Pose
+
+#: Which set a merged candidate came from (bit flags; a pose found by several has several).
+FROM_CURRENT, FROM_RC, FROM_SWEEP = 1, 2, 4
+
+
+@dataclass(frozen=True)
+class Candidates:
+    """Merged candidate poses of one part: row 0 is the current pose; ``sources`` holds each
+    row's set flags, ``rough`` its cheap dE (inf where the row was not cheaply scored)."""
+
+    poses: list[Pose]
+    sources: np.ndarray
+    rough: np.ndarray
+
+
+def sweep_rows(shape: Assembly, yaws: list[int], margin: int) -> np.ndarray:
+    """Rows (hx, y, hz, yaw): the shape's extent (placed keypoints, widened by ``margin``
+    half studs) at every free-stud height and on the ground; empty on an empty shape."""
+    if not len(shape):
+        return np.zeros((0, 4), np.int64)
+    halves = np.array([p.pose.half for p in shape.placements], np.int64)
+    lo = halves[:, [0, 2]].min(axis=0) - margin
+    hi = halves[:, [0, 2]].max(axis=0) + margin
+    lo, hi = np.maximum(lo, -64), np.minimum(hi, 64)
+    levels = sorted({int(v) for v in shape.free_studs()[:, 1]} | {0})
+    gx, gz = (
+        g.ravel()
+        for g in np.meshgrid(
+            np.arange(lo[0], hi[0] + 1), np.arange(lo[1], hi[1] + 1), indexing="ij"
+        )
+    )
+    n = gx.size
+    rows = [
+        np.column_stack([gx, np.full(n, y), gz, np.full(n, yaw)]) for y in levels for yaw in yaws
+    ]
+    return np.concatenate(rows).astype(np.int64)
+
+
+def canonical_key(pose: Pose, yaw_classes: tuple[int, ...]) -> tuple[int, int, int, int]:
+    """A pose's identity for the labeller: lattice position and the yaw's symmetry class."""
+    hx, y, hz = pose.half
+    return hx, y, hz, yaw_classes[pose.yaw % 4]
+
+
+def merge(
+    current: Pose,
+    groups: list[tuple[int, list[Pose], np.ndarray]],
+    yaw_classes: tuple[int, ...],
+) -> Candidates:
+    """Row 0 = ``current``, then each group's (flag, poses, rough) in order, keeping the
+    first row of each symmetry-equivalent pose and OR-ing the flags of the rest into it."""
+    index: dict[tuple, int] = {canonical_key(current, yaw_classes): 0}
+    poses, sources, rough = [current], [FROM_CURRENT], [np.inf]
+    for flag, group, scores in groups:
+        for pose, score in zip(group, scores, strict=True):
+            key = canonical_key(pose, yaw_classes)
+            at = index.get(key)
+            if at is None:
+                index[key] = len(poses)
+                poses.append(pose)
+                sources.append(flag)
+                rough.append(float(score))
+            else:
+                sources[at] |= flag
+                rough[at] = min(rough[at], float(score))
+    return Candidates(poses, np.array(sources, np.int64), np.array(rough, np.float64))

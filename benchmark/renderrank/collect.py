@@ -1,0 +1,152 @@
+"""render-rank's training tables (docs/models/render-rank.md, "Training data"): every part of
+every replayed step (:mod:`benchmark.replay`, true and wrong history) as one group of
+candidate rows with their features and labels.
+
+A candidate is positive when it is a true pose of that part type in the step (the labeller's
+rule: lattice position and symmetry-equivalent yaw; twins interchangeable), unless another
+part of the same type already sits there at its current pose (moving onto a place a twin
+holds is no fix). Features come from the corrector's own code path, in its first pass (the
+other parts at the assembler's poses), so training and inference see the same numbers.
+Manuals are spread over worker processes in contiguous chunks; a table depends on the
+manuals and seeds only, never on the worker count.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from benchmark.config import DEFAULT_NOISE, manual_noises
+from benchmark.replay import ReplayStep, true_history, wrong_history
+from legoeca.assembly import same_pose
+
+HISTORIES = ("true", "wrong")
+
+
+@dataclass(frozen=True)
+class Table:
+    """Candidate rows of many groups (one group = one part of one step): features ``x``,
+    labels ``y``, group sizes, and per group (manual seed, step, part, history index)."""
+
+    x: np.ndarray
+    y: np.ndarray
+    sizes: np.ndarray
+    groups: np.ndarray  # (G, 4) int64
+
+    @staticmethod
+    def join(tables: Sequence[Table]) -> Table:
+        if not tables:
+            return Table(np.zeros((0, 0), np.float32), np.zeros(0, np.int8), *_empty())
+        return Table(
+            np.concatenate([t.x for t in tables]),
+            np.concatenate([t.y for t in tables]),
+            np.concatenate([t.sizes for t in tables]),
+            np.concatenate([t.groups for t in tables]),
+        )
+
+    def starts(self) -> np.ndarray:
+        """Index of each group's first row (its current pose)."""
+        return np.concatenate([[0], np.cumsum(self.sizes)[:-1]]).astype(np.int64)
+
+
+def _empty() -> tuple[np.ndarray, np.ndarray]:
+    return np.zeros(0, np.int64), np.zeros((0, 4), np.int64)
+
+
+def labels(step: ReplayStep, i: int, poses, catalog) -> np.ndarray:
+    """1 where a candidate is a true pose of part i's type that no twin holds already."""
+    part_id = step.view.parts[i].part_id
+    part = catalog[part_id]
+    twins = [p.pose for j, p in enumerate(step.view.parts) if j != i and p.part_id == part_id]
+    free = [
+        t.pose
+        for t in step.truth
+        if t.part_id == part_id and not any(same_pose(part, t.pose, q) for q in twins)
+    ]
+    return np.array([any(same_pose(part, p, t) for t in free) for p in poses], np.int8)
+
+
+def collect(steps: Iterable[ReplayStep], env) -> Table:
+    """The table of some replayed steps, built with the corrector's own feature code."""
+    from .corrector import RenderRankCorrector
+
+    rows: list[tuple[ReplayStep, int, object, np.ndarray]] = []
+    current: list[ReplayStep] = []
+
+    def record(view, i, cands, x) -> None:
+        rows.append((current[0], i, cands, x))
+
+    corrector = RenderRankCorrector(env, recorder=record)
+    for step in steps:
+        current[:] = [step]
+        corrector.correct(step.view)
+    if not rows:
+        return Table.join([])
+    xs, ys, sizes, groups = [], [], [], []
+    for step, i, cands, x in rows:
+        xs.append(x)
+        ys.append(labels(step, i, cands.poses, env.catalog))
+        sizes.append(len(x))
+        groups.append((step.manual_seed, step.step, i, HISTORIES.index(step.history)))
+    return Table(
+        np.concatenate(xs),
+        np.concatenate(ys),
+        np.array(sizes, np.int64),
+        np.array(groups, np.int64),
+    )
+
+
+def collect_chunk(
+    data: str, split: str, seeds: list[int], noises: list, run_seed: int, image_size: int | None
+) -> Table:
+    """One worker's share: the true and the wrong history of the manuals ``seeds`` (at
+    ``image_size``, default the dataset's own)."""
+    from legoeca.plugins import PluginEnv
+    from legoeca.shards import open_dataset
+    from legoeca.tools import open_tools
+
+    reader = open_dataset(data)
+    manuals = {e.seed: e.manual for e in reader.manual_entries(split)}
+    if image_size is None:
+        image_size = next(iter(manuals.values())).camera.width
+    with open_tools(image_size) as tools:
+        env = PluginEnv(tools.renderer, tools.catalog, image_size, {})
+        tables = []
+        for seed, noise in zip(seeds, noises, strict=True):
+            tables.append(collect(true_history(reader, split, image_size, seeds={seed}), env))
+            wrong = wrong_history(manuals[seed], tools, noise, run_seed, image_size)
+            tables.append(collect(wrong, env))
+    return Table.join(tables)
+
+
+def collect_split(
+    data: Path,
+    split: str,
+    run_seed: int,
+    workers: int = 1,
+    image_size: int | None = None,
+    noise: str = DEFAULT_NOISE,
+    limit: int | None = None,
+) -> Table:
+    """The table of a dataset split (at most ``limit`` manuals), in stored manual order; the
+    wrong histories use the benchmark's noise stream of ``run_seed``."""
+    from legoeca.executors import ExecutorConfig, LocalExecutor
+    from legoeca.shards import open_dataset
+
+    seeds = [e.seed for e in open_dataset(data).manual_entries(split)][:limit]
+    noises = manual_noises(noise, run_seed, seeds)
+    n_chunks = max(1, min(len(seeds), 2 * workers))
+    bounds = np.linspace(0, len(seeds), n_chunks + 1).astype(int)
+    tasks = [
+        (str(data), split, seeds[a:b], noises[a:b], run_seed, image_size)
+        for a, b in zip(bounds[:-1], bounds[1:], strict=True)
+        if b > a
+    ]
+    if workers == 1:
+        return Table.join([collect_chunk(*t) for t in tasks])
+    pool = LocalExecutor(ExecutorConfig(workers=workers))
+    done = dict(pool.map_unordered(collect_chunk, tasks, [f"chunk {i}" for i in range(len(tasks))]))
+    return Table.join([done[i] for i in range(len(tasks))])

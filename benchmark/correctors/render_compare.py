@@ -408,12 +408,24 @@ def _paste(color: np.ndarray, depth: np.ndarray, placed: Placed, tol: float) -> 
 
 
 def _delta(placed: Placed, frame: _Frame, tol: float) -> float:
-    """Exact dE of one pasted sprite (module docstring); pixels off the image cost BIG.
+    """Exact dE of one pasted sprite (module docstring); pixels off the image cost BIG."""
+    got = visible_errors(placed, frame, tol)
+    if got is None:
+        return float(placed.sprite.size) * float(BIG)
+    own, rest, off = got
+    score = float(own.sum() - rest.sum())
+    return score + off * float(BIG) if off else score
+
+
+def visible_errors(
+    placed: Placed, frame: _Frame, tol: float
+) -> tuple[np.ndarray, np.ndarray, float] | None:
+    """Per visible pixel of a pasted sprite, its own squared error to the manual and the
+    rest's there, and how many of its pixels fall off the image (None: all of them).
 
     A sprite wholly in the image is scored on its own pixels (gathered); one cut by the
-    image's border on its clipped box. Both sum the same pixels in the same order."""
+    image's border on its clipped box. Both visit the same pixels in the same order."""
     s = placed.sprite
-    total = float(s.size)
     (h, w), (hi, wi) = s.mask.shape, frame.depth.shape
     if placed.top >= 0 and placed.left >= 0 and placed.top + h <= hi and placed.left + w <= wi:
         ys, xs = s.pixels
@@ -423,12 +435,11 @@ def _delta(placed: Placed, frame: _Frame, tol: float) -> float:
         vis = (behind == 0) | (d < behind + tol)
         at = at[vis]
         own = _error(s.pixel_color[vis], frame.manual.reshape(-1, 3)[at])
-        return float(own.sum() - frame.error.reshape(-1)[at].sum())
+        return own, frame.error.reshape(-1)[at], 0.0
     win = _window(placed, frame.depth.shape)
     if win is None:
-        return total * float(BIG)
+        return None
     img, spr = win
     vis = _visible(placed, spr, frame.depth[img], tol)
-    inside = float(s.mask[spr].sum())
     own = np.sum((s.color[spr][vis] - frame.manual[img][vis]) ** 2, axis=-1)
-    return float(own.sum() - frame.error[img][vis].sum()) + (total - inside) * float(BIG)
+    return own, frame.error[img][vis], float(s.size) - float(s.mask[spr].sum())

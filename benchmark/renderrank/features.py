@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from benchmark.correctors.render_compare import BIG, _error, _visible, _window
+from benchmark.correctors.render_compare import BIG, visible_errors
 from benchmark.correctors.sprites import Placed
 
 from .candidates import FROM_CURRENT, FROM_RC, FROM_SWEEP
@@ -60,29 +60,12 @@ FEATURES = (
 
 def terms(placed: Placed, frame, tol: float, unit: float) -> np.ndarray:
     """(own, rest, visible, off, inliers, outliers, rest_bad) of one pasted sprite: own and
-    rest are squared-error sums over its visible pixels, so own - rest + off * BIG is
-    render-compare's dE (its ``_delta``, summed in the same order)."""
-    s = placed.sprite
-    (h, w), (hi, wi) = s.mask.shape, frame.depth.shape
-    if placed.top >= 0 and placed.left >= 0 and placed.top + h <= hi and placed.left + w <= wi:
-        ys, xs = s.pixels
-        at = (ys + placed.top) * wi + (xs + placed.left)
-        behind = frame.depth.reshape(-1)[at]
-        d = s.pixel_depth + np.float32(placed.depth_shift)
-        vis = (behind == 0) | (d < behind + tol)
-        at = at[vis]
-        own = _error(s.pixel_color[vis], frame.manual.reshape(-1, 3)[at])
-        rest = frame.error.reshape(-1)[at]
-        off = 0.0
-    else:
-        win = _window(placed, frame.depth.shape)
-        if win is None:
-            return np.array([0.0, 0.0, 0.0, float(s.size), 0.0, 0.0, 0.0])
-        img, spr = win
-        vis = _visible(placed, spr, frame.depth[img], tol)
-        own = np.sum((s.color[spr][vis] - frame.manual[img][vis]) ** 2, axis=-1)
-        rest = frame.error[img][vis]
-        off = float(s.size) - float(s.mask[spr].sum())
+    rest are squared-error sums over its visible pixels (render-compare's
+    ``visible_errors``), so own - rest + off * BIG is its dE."""
+    got = visible_errors(placed, frame, tol)
+    if got is None:
+        return np.array([0.0, 0.0, 0.0, float(placed.sprite.size), 0.0, 0.0, 0.0])
+    own, rest, off = got
     return np.array(
         [
             float(own.sum()),

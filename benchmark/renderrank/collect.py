@@ -130,23 +130,46 @@ def collect_split(
     image_size: int | None = None,
     noise: str = DEFAULT_NOISE,
     limit: int | None = None,
+    cache: Path | None = None,
 ) -> Table:
     """The table of a dataset split (at most ``limit`` manuals), in stored manual order; the
-    wrong histories use the benchmark's noise stream of ``run_seed``."""
+    wrong histories use the benchmark's noise stream of ``run_seed``. With ``cache``, each
+    manual's table is kept there as it is done and reused by a later call (a resumed run)."""
     from legoeca.executors import ExecutorConfig, LocalExecutor
     from legoeca.shards import open_dataset
 
     seeds = [e.seed for e in open_dataset(data).manual_entries(split)][:limit]
     noises = manual_noises(noise, run_seed, seeds)
-    n_chunks = max(1, min(len(seeds), 2 * workers))
-    bounds = np.linspace(0, len(seeds), n_chunks + 1).astype(int)
-    tasks = [
-        (str(data), split, seeds[a:b], noises[a:b], run_seed, image_size)
-        for a, b in zip(bounds[:-1], bounds[1:], strict=True)
-        if b > a
-    ]
+    done: dict[int, Table] = {}
+    tasks, numbers = [], []
+    for i, (seed, n) in enumerate(zip(seeds, noises, strict=True)):
+        path = None if cache is None else cache / f"{split}-{run_seed}-{seed}.npz"
+        if path is not None and path.is_file():
+            done[i] = load_table(path)
+            continue
+        tasks.append((str(data), split, [seed], [n], run_seed, image_size))
+        numbers.append((i, path))
     if workers == 1:
-        return Table.join([collect_chunk(*t) for t in tasks])
-    pool = LocalExecutor(ExecutorConfig(workers=workers))
-    done = dict(pool.map_unordered(collect_chunk, tasks, [f"chunk {i}" for i in range(len(tasks))]))
-    return Table.join([done[i] for i in range(len(tasks))])
+        results = enumerate(collect_chunk(*t) for t in tasks)
+    else:
+        pool = LocalExecutor(ExecutorConfig(workers=workers))
+        results = pool.map_unordered(collect_chunk, tasks, [f"manual {t[2][0]}" for t in tasks])
+    for k, table in results:
+        i, path = numbers[k]
+        done[i] = table
+        if path is not None:
+            save_table(table, path)
+    return Table.join([done[i] for i in range(len(seeds))])
+
+
+def save_table(table: Table, path: Path) -> None:
+    """Write a table as one .npz (written whole, then renamed into place)."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.stem + ".tmp.npz")
+    np.savez_compressed(tmp, x=table.x, y=table.y, sizes=table.sizes, groups=table.groups)
+    tmp.replace(path)
+
+
+def load_table(path: Path) -> Table:
+    z = np.load(path)
+    return Table(z["x"], z["y"], z["sizes"], z["groups"])

@@ -98,19 +98,18 @@ def recall(table: Table) -> float:
 
 
 def _tables(job: TrainJob, out: Path, limit: int | None) -> tuple[Table, Table, float]:
+    """The train and val tables; each manual's is kept in ``out/tables`` as it is done, and
+    ``--resume`` reuses what is there."""
     workers = getattr(job.pool, "workers", 1) or 1
     t0 = time.perf_counter()
+    cache = out / "tables"
+    if not job.resume and cache.is_dir():
+        for old in cache.glob("*.npz"):
+            old.unlink()
     tables = {}
     for split in ("train", "val"):
-        path = out / f"table-{split}.npz"
-        if job.resume and path.is_file():
-            z = np.load(path)
-            tables[split] = Table(z["x"], z["y"], z["sizes"], z["groups"])
-            continue
         job.say(f"render-rank: collecting {split} (true and wrong histories, {workers} workers)")
-        t = collect_split(job.data, split, job.seed, workers, limit=limit)
-        np.savez_compressed(path, x=t.x, y=t.y, sizes=t.sizes, groups=t.groups)
-        tables[split] = t
+        tables[split] = collect_split(job.data, split, job.seed, workers, limit=limit, cache=cache)
     return tables["train"], tables["val"], time.perf_counter() - t0
 
 

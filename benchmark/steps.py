@@ -1,4 +1,4 @@
-"""Every step of a benchmark run as small pictures, for the HTML report (docs/BENCHMARK.md,
+"""Every step of a benchmark run as small pictures, for the HTML report (docs/guide/benchmark.md,
 "Report").
 
 Per step four thumbnails go into ``RUN/steps/MANUAL/``: the manual image, the noisy copy the
@@ -13,7 +13,6 @@ Nothing here runs while the corrector does, so nothing it can reach changes.
 from __future__ import annotations
 
 import json
-import os
 import shutil
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
@@ -23,13 +22,14 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from benchmark.config import manual_noises
+from benchmark.runfolder import PER_PART, STEPS
+from benchmark.setwise import manual_noises
+from legoeca import atomic
 from legoeca.assembly import Placement, Pose
 from legoeca.manual import Manual
 from legoeca.noise import NoiseConfig
 from legoeca.shards.writer import sha256_file
 
-STEPS_DIR = "steps"
 INDEX = "steps.json"
 THUMB = 256  # side of a thumbnail, pixels (at most the run's image size)
 INDEX_VERSION = 1
@@ -132,12 +132,11 @@ def _thumbnail(image: np.ndarray, side: int):
 
 def _save(image, path: Path) -> None:
     """Write one thumbnail (PNG or JPEG by suffix) through a temporary name."""
-    tmp = path.with_name(path.name + ".tmp")
-    if path.suffix == ".jpg":
-        image.save(tmp, "JPEG", quality=JPEG_QUALITY)
-    else:
-        image.save(tmp, "PNG")  # zlib level 6: optimize=True saves 10 % for 4x the time
-    os.replace(tmp, path)
+    with atomic.writing(path) as tmp:
+        if path.suffix == ".jpg":
+            image.save(tmp, "JPEG", quality=JPEG_QUALITY)
+        else:
+            image.save(tmp, "PNG")  # zlib level 6: optimize=True saves 10 % for 4x the time
 
 
 def step_file(manual: str, step: int, kind: str) -> str:
@@ -151,7 +150,7 @@ def step_frames(
     """Per step of one manual: the full-size manual image, noisy copy, assembler's and
     corrected renders, and the boxes of the step's parts on the manual, assembler and
     corrected pictures (``rows``: the manual's per_part.csv rows; ``config``: results.json's;
-    ``noise``: the manual's, ``benchmark.config.manual_noises`` over the run's manuals).
+    ``noise``: the manual's, ``benchmark.setwise.manual_noises`` over the run's manuals).
 
     The renderer is sized like the run's images. Renders use ``reuse=True``, as the run does:
     a scene drawn twice (the assembler's shape equal to the truth, identity's corrected shape
@@ -225,14 +224,14 @@ def _chunk_task(
 
 def read_index(run: Path) -> dict | None:
     """``RUN/steps/steps.json`` if it was drawn from the run's current per_part.csv."""
-    path = Path(run) / STEPS_DIR / INDEX
+    path = Path(run) / STEPS / INDEX
     try:
         index = json.loads(path.read_text())
     except (OSError, ValueError):
         return None
     if index.get("version") != INDEX_VERSION:
         return None
-    if index.get("per_part_sha256") != sha256_file(Path(run) / "per_part.csv"):
+    if index.get("per_part_sha256") != sha256_file(Path(run) / PER_PART):
         return None
     return index
 
@@ -256,7 +255,8 @@ def write_step_pictures(
     from benchmark.sources import manual_id
 
     run = Path(run)
-    final, tmp = run / STEPS_DIR, run / (STEPS_DIR + ".tmp")
+    final = run / STEPS
+    tmp = atomic.temp_path(final)
     shutil.rmtree(tmp, ignore_errors=True)
     tmp.mkdir(parents=True)
     wanted = set(df["manual"].astype(str))
@@ -273,7 +273,7 @@ def write_step_pictures(
         bar.close()
     index = {
         "version": INDEX_VERSION,
-        "per_part_sha256": sha256_file(run / "per_part.csv"),
+        "per_part_sha256": sha256_file(run / PER_PART),
         "image_size": int(config["image_size"]),
         "thumb": thumb_size(config["image_size"]),
         "files": KINDS,
@@ -281,7 +281,7 @@ def write_step_pictures(
     }
     (tmp / INDEX).write_text(json.dumps(index, separators=(",", ":"), sort_keys=True) + "\n")
     shutil.rmtree(final, ignore_errors=True)
-    os.replace(tmp, final)
+    atomic.commit(tmp, final)
     return index
 
 

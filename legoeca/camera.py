@@ -2,7 +2,7 @@
 
 One definition serves the renderer (as an OpenGL camera pose) and the assembler (as a numpy
 projection), so what the assembler lifts is exactly what the renderer drew.
-World units are LDU with y up (docs/CONVENTIONS.md §1).
+World units are LDU with y up (docs/reference/conventions.md §1).
 """
 
 from __future__ import annotations
@@ -12,6 +12,9 @@ from functools import cached_property
 
 import numpy as np
 
+__all__ = ["DEFAULT_AZIMUTH", "DEFAULT_ELEVATION", "DEFAULT_SIZE", "Camera"]
+
+#: the manual camera's default view (degrees) and image size (pixels)
 DEFAULT_ELEVATION = 30.0
 DEFAULT_AZIMUTH = 225.0
 DEFAULT_SIZE = 512

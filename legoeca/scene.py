@@ -15,6 +15,8 @@ from .parts import Catalog, default_catalog
 if TYPE_CHECKING:
     from .render.styles import Style
 
+__all__ = ["scene_items", "step_images"]
+
 
 def scene_items(placements: Iterable[Placement], catalog: Catalog | None = None) -> list:
     """One `RenderItem` per placement: the part's mesh at its pose, in its LDraw colour."""
@@ -32,9 +34,9 @@ def step_images(
     """The manual image of each step: the ground-truth model after that step, drawn in
     ``style`` (default: plain; `legoeca.render.styles`).
 
-    docs/CONVENTIONS.md §5. Drawn with `reuse=True`: the renderer keeps the last few frames,
-    so an assembler that draws the shape before step k + 1 on the same renderer (that shape is
-    step k's model) gets it without drawing it again, if the images are taken one at a time."""
+    docs/reference/conventions.md §5. Drawn with `reuse=True`: the renderer keeps the last few
+    frames, so an assembler that draws the shape before step k + 1 on the same renderer (that shape
+    is step k's model) gets it without drawing it again, if the images are taken one at a time."""
     from .render.styles import PLAIN
 
     placed: list[Placement] = []

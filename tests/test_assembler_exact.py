@@ -264,17 +264,18 @@ def test_pixel_boxes_are_the_extremes_of_the_projected_pixels():
     assert (want[:, 0] == 0).any() and ((want[:, 0] > 0) & (want[:, 1] < h + 1)).any()
 
 
+@pytest.mark.slow
 def test_kept_scores_equal_fresh_scores_along_real_steps(monkeypatch):
     """Scores kept from an earlier round of the greedy loop equal the scores computed afresh
     for the same candidate on the shape, depth map and table as they are now."""
     import legoeca.assemblers.default as default
     from legoeca.assemblers import DefaultAssembler, StepInput, StepPart
     from legoeca.assemblers.scoring import score_points
-    from legoeca.generate import noise_rng
     from legoeca.manual import ManualConfig, generate_manual
     from legoeca.noise import NoiseConfig, apply_noise
     from legoeca.render import Renderer
     from legoeca.scene import step_images
+    from legoeca.seeds import noise_rng
 
     counts = {"kept": 0, "checked": 0}
     plain = default.DefaultAssembler._candidates

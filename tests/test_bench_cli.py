@@ -9,7 +9,7 @@ import pytest
 from click.testing import CliRunner
 
 from benchmark.cli import main
-from benchmark.metrics import PER_PART_COLUMNS, read_per_part, score_setwise
+from benchmark.metrics import METRICS_VERSION, PER_PART_COLUMNS, read_per_part, score_setwise
 from benchmark.report import RESULT_KEYS
 
 TINY_RUN = [
@@ -62,13 +62,14 @@ def _without_cd(table: str) -> list[str]:
     ]
 
 
+@pytest.mark.slow
 def test_run_writes_every_output(identity_run):
     out, output = identity_run
     for name in ("results.json", "per_part.csv", "per_manual.csv", "confusion.png"):
         assert (out / name).is_file(), name
     assert len(list((out / "pictures").glob("*.png"))) <= 1
     results = json.loads((out / "results.json").read_text())
-    assert tuple(results) == RESULT_KEYS
+    assert tuple(results) == RESULT_KEYS and results["metrics_version"] == METRICS_VERSION
     assert set(results["metrics"]) == {"assembler", "corrected"}
     assert results["config"]["ground_truth_used"] is False
     assert results["config"]["isolation"] == "sandbox"
@@ -82,6 +83,7 @@ def test_run_writes_every_output(identity_run):
     assert "Assembler" in output and "+ identity" in output
 
 
+@pytest.mark.slow
 def test_offline_score_equals_online(identity_run):
     out, output = identity_run
     results = json.loads((out / "results.json").read_text())
@@ -96,6 +98,7 @@ def test_offline_score_equals_online(identity_run):
     assert _without_cd(scored.output) == _without_cd(online_table)
 
 
+@pytest.mark.slow
 def test_plugin_corrector_runs(tmp_path):
     out = tmp_path / "plugin"
     result = CliRunner().invoke(

@@ -1,4 +1,4 @@
-"""The sealed corrector is held to a memory and a CPU-time limit (docs/SEAL.md, "Limits"):
+"""The sealed corrector is held to a memory and a CPU-time limit (docs/reference/seal.md, "Limits"):
 past one, the run stops with one line naming the corrector and the limit, the harness lives
 on, the outputs written so far stay, and the same machine runs the next corrector."""
 
@@ -26,6 +26,7 @@ def view():
     return step_views(frozenset())[0][0]
 
 
+@pytest.mark.slow
 def test_unbounded_allocation_stops_at_the_memory_limit(view):
     before = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
     grabber = SandboxedCorrector("hogs:Grabber", 64, memory_gib=1.0)

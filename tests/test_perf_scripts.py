@@ -1,6 +1,6 @@
 """The perf scripts run end to end at the smallest sizes, so they cannot rot: the prepared GPU
 check (perf/gpu_check.py) on CPU, and perf/perf_generate.py, whose old part crops (cut from a
-full frame, docs/SHARDS.md "Part crops") also pin how the new crops relate to them."""
+full frame, docs/reference/shards.md "Part crops") also pin how the new crops relate to them."""
 
 from __future__ import annotations
 
@@ -21,6 +21,7 @@ def _load(name: str):
     return module
 
 
+@pytest.mark.slow
 def test_gpu_check_runs_on_cpu_and_reports_every_number(tmp_path):
     gpu_check = _load("gpu_check")
     args = ["--device", "cpu", "--config", "tiny", "--manuals", "1", "--steps", "3"]
@@ -31,8 +32,14 @@ def test_gpu_check_runs_on_cpu_and_reports_every_number(tmp_path):
     assert 0.0 <= report["data_wait_share"] <= 1.0
     assert report["prepare_examples_per_s_per_core"] > 0 and report["cache_bytes_per_example"] > 0
     assert report["peak_gpu_gib"] is None and report["device"] == "cpu"
-    egl = report["egl"]
-    assert "error" in egl or (egl["ms_per_frame"] > 0 and egl["size"] == 64)
+    from legoeca.render.backend import probe_backend
+
+    egl, probe = report["egl"], probe_backend("egl")
+    if not probe.ok:  # the report says why, in one line; the frame time is untested here
+        assert list(egl) == ["error"] and egl["error"].strip(), egl
+        pytest.skip(f"EGL does not open a context here ({probe.hint}): no EGL frame time")
+    assert "error" not in egl, egl["error"]
+    assert egl["ms_per_frame"] > 0 and egl["size"] == 64 and egl["parts"] > 0
 
 
 @pytest.fixture(scope="module")
@@ -84,9 +91,9 @@ def test_new_crops_differ_from_old_within_the_measured_bounds(fixed_crops):
         ((o.masks >= 0) & (n.masks >= 0)).sum() / ((o.masks >= 0) | (n.masks >= 0)).sum()
         for _, _, o, n in rows
     ]
-    # measured on this set (docs/SHARDS.md, "Part crops"): mean |diff| 10.0, 10.0 % of values
-    # off by more than 32, mask IoU mean 0.94 (min 0.88); small parts differ most (their old
-    # crops were magnified from a few dozen pixels)
+    # measured on this set (docs/notes/2026-12-render-floor.md, "Part crops"): mean |diff| 10.0,
+    # 10.0 % of values off by more than 32, mask IoU mean 0.94 (min 0.88); small parts differ most
+    # (their old crops were magnified from a few dozen pixels)
     assert diff.mean() < 12 and (diff > 32).mean() < 0.12
     assert np.mean(ious) > 0.92 and min(ious) > 0.8
 

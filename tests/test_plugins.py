@@ -15,8 +15,9 @@ from benchmark.sources import generated_manuals
 from legoeca import plugins
 from legoeca.assembly import Pose
 from legoeca.errors import UserError
-from legoeca.generate import GenerateConfig, generate_manual_records
+from legoeca.genconfig import GenerateConfig
 from legoeca.manual import ManualConfig
+from legoeca.manual_records import generate_manual_records
 from legoeca.noise import NoiseConfig
 from legoeca.parts import default_catalog
 from legoeca.plugins import ASSEMBLERS, PluginEnv
@@ -63,6 +64,7 @@ SPECS = [
 TINY = ManualConfig(min_steps=3, max_steps=3, mean_steps=3, image_size=64)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("spec", SPECS)
 def test_same_assembler_spec_works_in_generate_and_bench(spec):
     config = GenerateConfig(

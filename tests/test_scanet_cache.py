@@ -28,11 +28,15 @@ from legoeca.parts import default_catalog
 from legoeca.shards import open_dataset
 from legoeca.shards.writer import sha256_file
 
+# every test reads the module's prepared cache (a dataset and its preparation): all slow
+pytestmark = pytest.mark.slow
+
 
 @pytest.fixture(scope="module")
 def data(tmp_path_factory) -> Path:
     """4 one-manual shards of 2-3 steps at 64 px, split between train and val."""
-    from legoeca.generate import GenerateConfig, run_generate
+    from legoeca.genconfig import GenerateConfig
+    from legoeca.generate import run_generate
     from legoeca.manual import ManualConfig
 
     out = tmp_path_factory.mktemp("cache") / "data"

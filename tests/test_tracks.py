@@ -13,11 +13,12 @@ from click.testing import CliRunner
 from test_bench_cli import TINY_RUN
 
 from benchmark.cli import main
-from benchmark.config import DEFAULT_NOISE, UNSEEN_NOISE, BenchConfig, manual_noises
+from benchmark.config import BenchConfig
 from benchmark.errors import BenchError
-from benchmark.html_report import run_manuals
+from benchmark.runfolder import run_manuals
 from benchmark.runner import results_table, run_benchmark
-from benchmark.tracks import TRACKS, UNSEEN_CONFIG, get_track
+from benchmark.setwise import manual_noises
+from benchmark.tracks import DEFAULT_NOISE, TRACKS, UNSEEN_CONFIG, UNSEEN_NOISE, get_track
 from legoeca.manual import KIND_WEIGHTS, Manual, ManualConfig, generate_manual
 from legoeca.noise import NoiseConfig
 from legoeca.parts import default_catalog
@@ -31,6 +32,7 @@ PER_PART_BEFORE_TRACKS = "2fe05c7e7acaa7975ba94676f6bde45df7aaaba62af11c8d4ebaed
 RARE_KINDS = ("tile", "round", "jumper", "corner")
 
 
+@pytest.mark.slow
 def test_eca_with_todays_noise_is_todays_default_run(tmp_path):
     args = ["run", "identity", "--track", "eca", "--noise", "gaussian:sigma=40"]
     result = CliRunner().invoke(main, [*args, "--out", str(tmp_path), *ONE_MANUAL])
@@ -137,16 +139,14 @@ def test_unseen_manuals_come_from_their_own_generator_configuration():
 def test_the_report_rebuilds_a_tracks_manuals():
     unseen = get_track("unseen")
     made = unseen.generated(2, 5, unseen.generator_config(3, 3))
-    results = {
-        "config": {
-            "track": "unseen",
-            "seed": 5,
-            "source": {"generated": 2, "manual_config": {"min_steps": 3, "max_steps": 3}},
-        }
+    config = {
+        "track": "unseen",
+        "seed": 5,
+        "source": {"generated": 2, "manual_config": {"min_steps": 3, "max_steps": 3}},
     }
-    assert [m.to_json() for m in run_manuals(results)] == [m.to_json() for m in made]
-    del results["config"]["track"]  # a run from before tracks: eca
-    assert [m.seed for m in run_manuals(results)] == [
+    assert [m.to_json() for m in run_manuals(config)] == [m.to_json() for m in made]
+    del config["track"]  # a run from before tracks: eca
+    assert [m.seed for m in run_manuals(config)] == [
         m.seed for m in get_track("eca").generated(2, 5, ManualConfig(3, 3))
     ]
 
@@ -170,10 +170,11 @@ def test_list_shows_the_tracks():
     )
 
 
-def test_tracks_are_declared():
-    assert set(TRACKS) == {"eca", "unseen", "style"}
-    assert get_track("eca").style == "plain" and get_track("style").style == "booklet"
-    assert get_track("style").manual_config == get_track("eca").manual_config
+def test_style_runs_the_eca_manuals():
+    """The style track changes the drawing only (test_style_track_shows_the_corrector_...)."""
+    eca, style = get_track("eca"), get_track("style")
+    made = [t.generated(2, 4, t.generator_config(2, 3)) for t in (eca, style)]
+    assert [m.to_json() for m in made[0]] == [m.to_json() for m in made[1]]
 
 
 def test_each_track_runs_at_its_own_calibrated_noise_unless_told():

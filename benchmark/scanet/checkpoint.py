@@ -1,17 +1,17 @@
 """SCANet checkpoints: the device and precision a run uses, atomic save, checked load, and the
-model a checkpoint holds (docs/SCANET.md, "Checkpoints"). The corrector needs only this module,
-never the trainer."""
+model a checkpoint holds (docs/models/scanet.md, "Checkpoints"). The corrector needs only this
+module, never the trainer."""
 
 from __future__ import annotations
 
 import contextlib
-import os
 import platform
 from pathlib import Path
 
 import torch
 
 from benchmark.errors import BenchError
+from legoeca import atomic
 from legoeca.parts import default_catalog
 
 from .config import ScanetConfig
@@ -47,7 +47,7 @@ def autocast(device: torch.device, precision: str = "fp32"):
 
 def versions() -> dict:
     """The versions a checkpoint records."""
-    from legoeca.shards.manifest import legoeca_version
+    from legoeca.shards import legoeca_version
 
     return {
         "legoeca": legoeca_version(),
@@ -75,13 +75,8 @@ def set_rng_state(state: dict, device: torch.device) -> None:
 
 def save_checkpoint(path: Path, state: dict) -> None:
     """Write a checkpoint atomically (temporary file, fsync, rename)."""
-    path = Path(path)
-    tmp = path.with_name(path.name + ".tmp")
-    with open(tmp, "wb") as f:
+    with atomic.writing(path, fsync=True) as tmp, open(tmp, "wb") as f:
         torch.save(state, f)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
 
 
 def load_checkpoint(path: Path | str) -> dict:
@@ -146,7 +141,8 @@ def make_checkpoint(
         "epoch": epoch,
         "seed": seed,
         "history": history,
-        "best_val_loss": best,
+        "best_score": best,  # train.selection_score of best.pt's epoch
+        "best_val_loss": min((float(r["val_loss"]) for r in history), default=float("inf")),
         "dataset": dataset,
         "run": dict(run or {}),
         "versions": versions(),

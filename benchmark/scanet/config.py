@@ -2,7 +2,7 @@
 
 `configs/small.json` (CPU-sized), `configs/paper.json` (the published sizes), `configs/tiny.json`
 and the ablation configs (`small-wo-ar`, ...) ship with the package; any other JSON file with
-the same keys works (docs/SCANET.md lists them).
+the same keys works (docs/models/scanet.md lists them).
 """
 
 from __future__ import annotations
@@ -15,18 +15,22 @@ from pathlib import Path
 from benchmark.errors import BenchError
 
 CONFIG_DIR = Path(__file__).parent / "configs"
-GRID = 130  # occupancy cells per axis, and position bins per axis (docs/SCANET.md)
+GRID = 130  # occupancy cells per axis, and position bins per axis (docs/models/scanet.md)
 PART_GRID = 64  # a part's own 65³ voxel grid (legoeca.assembly.part_grid), cut to 64³
 CHOICES = {
     "query_voxels": ("yaw", "canonical", "posed"),
     "part_code": ("mean", "concat"),
     "positions": ("input", "every-layer"),
+    "status_weighting": ("none", "balanced", "share"),
+    "rotation_seat": ("assembler", "true"),
+    "select": ("loss", "policy"),
+    "schedule": ("constant", "step", "cosine"),
 }
 
 
 @dataclass(frozen=True)
 class ScanetConfig:
-    """Every size of the network and every training setting (docs/SCANET.md)."""
+    """Every size of the network and every training setting (docs/models/scanet.md)."""
 
     image_size: int = 128  # model input side (manual image and assembly render)
     crop_size: int = 64  # side the part images are resized to
@@ -49,17 +53,22 @@ class ScanetConfig:
     dropout: float = 0.1
     resnet_widths: tuple[int, ...] = (16, 32, 64)
     resnet_blocks: tuple[int, ...] = (1, 1, 1)
-    max_seats: int = 512  # seats scored per part (the most-voted; docs/SCANET.md)
+    max_seats: int = 512  # seats scored per part (the most-voted; docs/models/scanet.md)
     colour_blur: int = 9  # box filter (full-size pixels, odd) before seat colours are read
-    # Table 2's ablations (docs/SCANET.md "Ablations"): False removes that part of the network
+    # Table 2's ablations (docs/models/scanet.md "Ablations"): False removes that part of the
+    # network
     assembly_branch: bool = True  # the Assemble-Shape branch (render and shape after); w.o. AR
     image_encoder: bool = True  # the query's 2-D image encoder of the part's crop; w.o. IM
     pose_encoder: bool = True  # the query's 6-D pose MLP; w.o. 6D
-    # fidelity switches (docs/SCANET.md "Deviations"); the defaults keep the `small` model
+    # fidelity switches (docs/models/scanet.md "Deviations"); the defaults keep the `small` model
     query_voxels: str = "yaw"  # the query's part voxels: "yaw", "canonical" or "posed" (R and T)
     part_code: str = "mean"  # the bottleneck's part-type code: "mean" or "concat" (unique types)
     part_types: int = 5  # type slots of "concat" (the reference's 5)
     positions: str = "input"  # the sine encodings: "input" (added once) or "every-layer" (DETR's)
+    # the recipe's mends (docs/models/scanet.md "Deviations"); the defaults keep the recipe the
+    # shipped weights were trained with, and `paper` keeps the paper's
+    status_evidence: bool = False  # the status head also reads the assembler pose's seat evidence
+    rotation_seat: str = "assembler"  # seat target of a rotation-only error: row 0, or the true yaw
     # training
     lr: float = 1e-3
     weight_decay: float = 1e-4
@@ -70,6 +79,14 @@ class ScanetConfig:
     beta: float = 1.0  # rotation loss weight
     gamma: float = 0.5  # status loss weight
     delta: float = 1.0  # seat loss weight
+    status_weighting: str = "none"  # status classes: unweighted, "balanced" or to a correct "share"
+    status_correct_share: float = 0.4  # the correct share "share" weights the train split to
+    select: str = "loss"  # best.pt: the lowest val loss, or the best val "policy" accuracy
+    warmup: int = 0  # optimiser steps of linear learning-rate warm-up
+    schedule: str = "constant"  # after warm-up: "constant", "step" (x lr_decay) or "cosine" (to 0)
+    lr_drop: int = 0  # "step": the epochs after which the rate is multiplied by lr_decay
+    lr_decay: float = 0.1
+    clip: float = 0.0  # gradient-norm clipping (0: none)
     threads: int = 2  # torch CPU threads (fixed, for determinism)
 
     def __post_init__(self) -> None:
@@ -98,6 +115,14 @@ class ScanetConfig:
         for name, allowed in CHOICES.items():
             if getattr(self, name) not in allowed:
                 problems.append(f"{name} {getattr(self, name)!r} is not one of {allowed}")
+        if not isinstance(self.status_evidence, bool):
+            problems.append(f"status_evidence {self.status_evidence!r} must be true or false")
+        if not 0.0 < self.status_correct_share < 1.0:
+            problems.append(f"status_correct_share {self.status_correct_share} must be in (0, 1)")
+        if self.warmup < 0 or self.lr_drop < 0 or self.clip < 0 or self.lr_decay <= 0:
+            problems.append("warmup, lr_drop and clip must be >= 0 and lr_decay > 0")
+        if self.schedule == "step" and self.lr_drop < 1:
+            problems.append("schedule 'step' needs lr_drop >= 1 (the epoch of the drop)")
         if self.part_types < 1:
             problems.append(f"part_types {self.part_types} must be >= 1")
         if len(self.hourglass) < 2 or self.stacks < 1 or self.decoder_layers < 1:

@@ -1,4 +1,4 @@
-"""The SCANet network (docs/SCANET.md): backbone, difference extractor, component queries,
+"""The SCANet network (docs/models/scanet.md): backbone, difference extractor, component queries,
 DETR-style transformer with padding masked, and the status / rotation / position heads.
 
 `Scanet(config, table)(batch)` returns one dict of logits per decoder layer (the last is the
@@ -7,7 +7,7 @@ answer; the others feed the auxiliary losses): `status` (B, P, 4), `rotation` (B
 into absolute bins), and `seats` (B, P, C) (one score per seat, `SEAT_PAD` on padded seats).
 Padded parts are never encoded, never attended to, and their rows are meaningless.
 
-The config's switches (docs/SCANET.md "Ablations", "Deviations") remove the Assemble-Shape
+The config's switches (docs/models/scanet.md "Ablations", "Deviations") remove the Assemble-Shape
 branch, the query's image encoder or its pose MLP, and choose the query voxels, the part code
 and where the positional terms go; their defaults build the model of `small` checkpoints.
 """
@@ -147,7 +147,7 @@ class Scanet(nn.Module):
             Residual(fused, c.d_model, stride=2), Residual(c.d_model, c.d_model, 2)
         )
         # component pose encoder: [3-D voxels + 6-D pose | 2-D image], d_model / 2 each; without
-        # the image encoder the first half widens to the whole query (docs/SCANET.md)
+        # the image encoder the first half widens to the whole query (docs/models/scanet.md)
         half = c.d_model // 2
         width = half if c.image_encoder else c.d_model
         self.part_voxels = VoxelCodeEncoder(c.part_encoder, width)
@@ -159,8 +159,8 @@ class Scanet(nn.Module):
             cells, count = part_cells(table)
             self.register_buffer("part_cells", cells, persistent=False)
             self.register_buffer("part_cell_count", count, persistent=False)
-        # reference points (our addition, docs/SCANET.md): the difference-extractor input at the
-        # part's image position, and a sine encoding of that position
+        # reference points (our addition, docs/models/scanet.md): the difference-extractor input at
+        # the part's image position, and a sine encoding of that position
         self.reference_features = nn.Linear(fused, c.d_model)
         self.reference_position = nn.Linear(c.d_model, c.d_model)
         # transformer
@@ -175,11 +175,17 @@ class Scanet(nn.Module):
         )
         self.decoder_norm = nn.LayerNorm(c.d_model)
         # component pose corrector
-        self.status_head = _mlp(c.d_model, c.d_model, N_STATUS)
+        # with `status_evidence` (a mend, docs/models/scanet.md "Deviations") the status head also
+        # reads the seat evidence of the assembler's own pose: its seat feature (the manual's
+        # and the render's colours there) and the seat head's log-probability of keeping it
+        if c.status_evidence:
+            self.evidence = nn.Linear(c.d_model + 1, c.d_model)
+        status_in = (2 if c.status_evidence else 1) * c.d_model
+        self.status_head = _mlp(status_in, c.d_model, N_STATUS)
         self.rotation_head = _mlp(c.d_model, c.d_model, N_YAWS)
-        # relative to the assembler's bin (our addition, docs/SCANET.md)
+        # relative to the assembler's bin (our addition, docs/models/scanet.md)
         self.position_head = _mlp(c.d_model, c.d_model, 3 * (2 * GRID - 1))
-        # seat head (our addition, docs/SCANET.md): each seat's image evidence, its yaw and
+        # seat head (our addition, docs/models/scanet.md): each seat's image evidence, its yaw and
         # whether it is the assembler's position, scored against the part's query
         self.seat_features = nn.Linear(fused, c.d_model)
         looks = (2 if c.assembly_branch else 1) * (2 if c.image_encoder else 1)
@@ -325,11 +331,16 @@ class Scanet(nn.Module):
         rel = self.position_head(x).reshape(*x.shape[:2], 3, 2 * GRID - 1)
         pos = relative_to_absolute(rel, batch["predicted_bins"])
         seat = self.seat_score(self.seat_query(x)[:, :, None] + seats)[..., 0]
+        seat = seat.masked_fill(~batch["seat_mask"], SEAT_PAD)
+        status_in = x
+        if self.config.status_evidence:
+            keep = seat.float().log_softmax(-1)[..., :1].to(seats.dtype)
+            status_in = torch.cat([x, self.evidence(torch.cat([seats[:, :, 0], keep], -1))], -1)
         return {
-            "status": self.status_head(x),
+            "status": self.status_head(status_in),
             "rotation": self.rotation_head(x),
             "x": pos[:, :, 0],
             "y": pos[:, :, 1],
             "z": pos[:, :, 2],
-            "seats": seat.masked_fill(~batch["seat_mask"], SEAT_PAD),
+            "seats": seat,
         }

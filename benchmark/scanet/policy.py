@@ -1,4 +1,4 @@
-"""The correction policies (docs/SCANET.md "Correction policies"): from head outputs to
+"""The correction policies (docs/models/scanet.md "Correction policies"): from head outputs to
 (status, pose), one function per name in `POLICIES`.
 
 `paper` is the paper's own: the argmax status decides; `correct` keeps the assembler's pose,
@@ -26,7 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from legoeca.assembly import STATUSES, Pose
-from legoeca.parts.catalog import Part
+from legoeca.parts import Part
 
 from .config import GRID
 from .lattice import ORIGIN, bins_pose, fold_yaw
@@ -211,7 +211,7 @@ def seats_policy(
     return decided if decided is not None else paper_policy(part, current, heads, threshold)
 
 
-# every policy by name (docs/SCANET.md "Correction policies"); `paper` is the default
+# every policy by name (docs/models/scanet.md "Correction policies"); `paper` is the default
 POLICIES: dict[str, Callable[..., tuple[str, Pose]]] = {
     "paper": paper_policy,
     "seat-position": seat_position_policy,
@@ -227,8 +227,8 @@ def correct_part(
     threshold: float | None = None,
     policy: str = "paper",
 ) -> tuple[str, Pose]:
-    """The (status, pose) `policy` (a name in `POLICIES`, checked where options are read,
-    `benchmark.scanet.plugin`) gives one part whose assembler pose is `current`."""
+    """The (status, pose) `policy` (a name in `POLICIES`, declared in
+    `benchmark.scanet.options`) gives one part whose assembler pose is `current`."""
     return POLICIES[policy](part, current, heads, threshold)
 
 

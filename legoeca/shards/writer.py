@@ -8,17 +8,16 @@ creation-ordered links and attributes), so the same seed gives byte-identical sh
 from __future__ import annotations
 
 import hashlib
-import os
 from dataclasses import dataclass
 from pathlib import Path
 
 import h5py
 import numpy as np
 
+from .. import atomic
 from .schema import (
     GZIP_LEVEL,
     SCHEMA_VERSION,
-    TEMP_SUFFIX,
     ManualRecord,
     pose_row,
     status_code,
@@ -111,12 +110,21 @@ def sha256_file(path: Path) -> str:
     return h.hexdigest()
 
 
+def create_table_file(path: Path | str) -> h5py.File:
+    """A new HDF5 file at `path`, open for writing, with the shards' settings (fixed library
+    version bounds, creation-ordered links and attributes), so its bytes are a function of
+    what is written into it: fill its groups (tables) with `append_rows`. Shards and a model's
+    files of prepared tensors (SCANet's cache) are made this one way (docs/reference/shards.md)."""
+    return h5py.File(path, "w", libver=LIBVER, track_order=True)
+
+
 def append_rows(
     group: h5py.Group, name: str, data: np.ndarray, start: int, compressed: bool, chunk_rows: int
 ) -> None:
-    """Write `data` as rows `start`.. of column `name` of `group`, made on first use with the
-    row shape of `data`: resizable, one row per gzip chunk when `compressed` (an image read
-    alone decodes alone), else `chunk_rows` rows per chunk; no timestamps, flushed at once."""
+    """Write `data` as rows `start`.. of column `name` of `group` (a table of a
+    `create_table_file` file), made on first use with the row shape of `data`: resizable, one
+    row per gzip chunk when `compressed` (an image read alone decodes alone), else
+    `chunk_rows` rows per chunk; no timestamps, flushed at once."""
     if name not in group:
         row_shape = data.shape[1:]
         group.create_dataset(
@@ -151,8 +159,8 @@ class ShardWriter:
 
     def __init__(self, path: Path, attrs: dict | None = None) -> None:
         self.path = Path(path)
-        self.tmp = self.path.with_name(self.path.name + TEMP_SUFFIX)
-        self.file = h5py.File(self.tmp, "w", libver=LIBVER, track_order=True)
+        self.tmp = atomic.temp_path(self.path)  # a rerun removes it (docs/reference/shards.md)
+        self.file = create_table_file(self.tmp)
         self.file.attrs["schema_version"] = SCHEMA_VERSION
         for k, v in (attrs or {}).items():
             self.file.attrs[k] = v
@@ -250,10 +258,8 @@ class ShardWriter:
         a["steps"] = self.rows["steps"]
         a["examples"] = self.rows["examples"]
         self.file.close()
-        with open(self.tmp, "rb+") as f:
-            os.fsync(f.fileno())
         digest = sha256_file(self.tmp)
-        os.replace(self.tmp, self.path)
+        atomic.commit(self.tmp, self.path, fsync=True)
         return ShardInfo(
             self.path.name, self.rows["manuals"], self.rows["steps"], self.rows["examples"], digest
         )

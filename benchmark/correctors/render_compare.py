@@ -64,6 +64,21 @@ class RenderCompareConfig:
     compare: str = "rgb"  # what is compared: raw RGB or style-robust features (features.py)
 
 
+@dataclass(frozen=True)
+class Scored:
+    """One part's search (``RenderCompareCorrector.scored``): the candidate rows
+    (hx, y, hz, yaw), their cheap dE, the indices of the finalists, the finalists' exact
+    (dE, pose), the current pose's exact dE and sprite, and the margin it must be beaten by."""
+
+    cands: np.ndarray
+    rough: np.ndarray
+    order: np.ndarray
+    finals: list[tuple[float, Pose]]
+    here: float
+    need: float
+    placed: Placed
+
+
 class RenderCompareCorrector:
     """Checks each part against the manual by rendering it and its alternatives."""
 
@@ -139,16 +154,27 @@ class RenderCompareCorrector:
     def _best(
         self, view: StepView, i: int, current: Pose, shape: Assembly, frame: _Frame
     ) -> Pose | None:
-        """The alternative that beats the current pose by the margin, else None.
+        """The alternative that beats the current pose by the margin, else None."""
+        scored = self.scored(view, i, current, shape, frame)
+        return None if scored is None else self.decide(scored, shape, view.parts[i].part_id)
 
-        A valid placement is preferred; a *loose* one (it overlaps nothing but does not lock
-        onto the predicted shape, typically because the part it sits on was misplaced in an
-        earlier step) is taken only if it beats the best valid one by a second margin."""
+    def scored(
+        self,
+        view: StepView,
+        i: int,
+        current: Pose,
+        shape: Assembly,
+        frame: _Frame,
+        cands: np.ndarray | None = None,
+    ) -> Scored | None:
+        """Part i's candidates (default: :meth:`_candidates`), their cheap scores, and the
+        finalists' and the current pose's exact dE; None when there is no candidate."""
         cfg = self.config
         cam = view.camera
         part_id, color = view.parts[i].part_id, view.parts[i].color
         part = shape.catalog[part_id]
-        cands = self._candidates(shape, part, current)
+        if cands is None:
+            cands = self._candidates(shape, part, current)
         if not len(cands):
             return None
         rough = np.full(len(cands), np.inf, np.float32)
@@ -166,14 +192,23 @@ class RenderCompareCorrector:
                 deltas[at] = _delta(placed, frame, cfg.depth_tol)
             return deltas[at], placed
 
-        scored = []
+        finals = []
         for idx in order:
             pose = Pose.from_half(*(int(v) for v in cands[idx]))
-            scored.append((delta(pose)[0], pose))
+            finals.append((delta(pose)[0], pose))
         here, placed = delta(current)
         need = cfg.margin * cfg.margin_unit * max(placed.sprite.size, 1)
+        return Scored(cands, rough, order, finals, here, need, placed)
+
+    def decide(self, scored: Scored, shape: Assembly, part_id: str) -> Pose | None:
+        """render-compare's rule on scored finalists: the best *valid* one if it beats the
+        current pose by the margin. A *loose* one (it overlaps nothing but does not lock onto
+        the predicted shape, typically because the part it sits on was misplaced in an
+        earlier step) is taken only if it beats the best valid one by a second margin."""
+        cfg = self.config
+        here, need = scored.here, scored.need
         valid = loose = None
-        for score, pose in sorted(scored, key=lambda s: (s[0], s[1])):
+        for score, pose in sorted(scored.finals, key=lambda s: (s[0], s[1])):
             if score > here - need or (valid is not None and loose is not None):
                 break
             reason = shape.check(part_id, pose)
@@ -210,15 +245,21 @@ class RenderCompareCorrector:
         return poses[poses[:, 1] >= 0]
 
     def _rough(
-        self, view: StepView, key: tuple[str, int, int], rows: np.ndarray, frame: _Frame
+        self,
+        view: StepView,
+        key: tuple[str, int, int],
+        rows: np.ndarray,
+        frame: _Frame,
+        samples: int | None = None,
     ) -> np.ndarray:
-        """Cheap dE of many candidates of one yaw: a pixel subsample, occlusion ignored.
+        """Cheap dE of many candidates of one yaw: a pixel subsample (``samples`` pixels,
+        default ``sample_points``), occlusion ignored.
 
         Candidates that land on the same pixel offset are scored once."""
         sprite = self.sprites.get(view.camera, key)
         if not sprite.size:
             return np.zeros(len(rows), np.float32)
-        step = max(1, sprite.size // self.config.sample_points)
+        step = max(1, sprite.size // (samples or self.config.sample_points))
         ys, xs = (v[::step] for v in sprite.pixels)
         colors = sprite.color[ys, xs]  # (P, 3)
         px, _ = self.sprites.project(rows[:, :3] * np.array([10.0, 8.0, 10.0]))
@@ -367,12 +408,24 @@ def _paste(color: np.ndarray, depth: np.ndarray, placed: Placed, tol: float) -> 
 
 
 def _delta(placed: Placed, frame: _Frame, tol: float) -> float:
-    """Exact dE of one pasted sprite (module docstring); pixels off the image cost BIG.
+    """Exact dE of one pasted sprite (module docstring); pixels off the image cost BIG."""
+    got = visible_errors(placed, frame, tol)
+    if got is None:
+        return float(placed.sprite.size) * float(BIG)
+    own, rest, off = got
+    score = float(own.sum() - rest.sum())
+    return score + off * float(BIG) if off else score
+
+
+def visible_errors(
+    placed: Placed, frame: _Frame, tol: float
+) -> tuple[np.ndarray, np.ndarray, float] | None:
+    """Per visible pixel of a pasted sprite, its own squared error to the manual and the
+    rest's there, and how many of its pixels fall off the image (None: all of them).
 
     A sprite wholly in the image is scored on its own pixels (gathered); one cut by the
-    image's border on its clipped box. Both sum the same pixels in the same order."""
+    image's border on its clipped box. Both visit the same pixels in the same order."""
     s = placed.sprite
-    total = float(s.size)
     (h, w), (hi, wi) = s.mask.shape, frame.depth.shape
     if placed.top >= 0 and placed.left >= 0 and placed.top + h <= hi and placed.left + w <= wi:
         ys, xs = s.pixels
@@ -382,12 +435,11 @@ def _delta(placed: Placed, frame: _Frame, tol: float) -> float:
         vis = (behind == 0) | (d < behind + tol)
         at = at[vis]
         own = _error(s.pixel_color[vis], frame.manual.reshape(-1, 3)[at])
-        return float(own.sum() - frame.error.reshape(-1)[at].sum())
+        return own, frame.error.reshape(-1)[at], 0.0
     win = _window(placed, frame.depth.shape)
     if win is None:
-        return total * float(BIG)
+        return None
     img, spr = win
     vis = _visible(placed, spr, frame.depth[img], tol)
-    inside = float(s.mask[spr].sum())
     own = np.sum((s.color[spr][vis] - frame.manual[img][vis]) ** 2, axis=-1)
-    return float(own.sum() - frame.error[img][vis].sum()) + (total - inside) * float(BIG)
+    return own, frame.error[img][vis], float(s.size) - float(s.mask[spr].sum())

@@ -21,6 +21,7 @@ import numpy as np
 
 from benchmark.config import DEFAULT_NOISE, manual_noises
 from benchmark.replay import ReplayStep, true_history, wrong_history
+from legoeca import atomic
 from legoeca.assembly import same_pose
 
 HISTORIES = ("true", "wrong")
@@ -164,10 +165,8 @@ def collect_split(
 
 def save_table(table: Table, path: Path) -> None:
     """Write a table as one .npz (written whole, then renamed into place)."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.stem + ".tmp.npz")
-    np.savez_compressed(tmp, x=table.x, y=table.y, sizes=table.sizes, groups=table.groups)
-    tmp.replace(path)
+    with atomic.writing(path, mkdir=True) as tmp, open(tmp, "wb") as f:
+        np.savez_compressed(f, x=table.x, y=table.y, sizes=table.sizes, groups=table.groups)
 
 
 def load_table(path: Path) -> Table:

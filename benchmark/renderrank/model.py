@@ -13,6 +13,7 @@ from pathlib import Path
 from typing import Any
 
 from benchmark.errors import BenchError
+from legoeca import atomic
 
 from .features import FEATURES
 
@@ -60,6 +61,11 @@ def load_model(path: Path | str | None = None) -> RankModel:
 
 def save_model(booster: Any, path: Path, card: dict) -> None:
     """Write the model file and its card (the card's keys sorted, for stable diffs)."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    booster.save_model(str(path))
-    card_path(path).write_text(json.dumps(card, indent=2, sort_keys=True) + "\n")
+    with atomic.writing(path, mkdir=True) as tmp:
+        booster.save_model(str(tmp))
+    write_card(path, card)
+
+
+def write_card(model: Path, card: dict) -> None:
+    """Replace a model's card (keys sorted, for stable diffs)."""
+    atomic.write_text(card_path(model), json.dumps(card, indent=2, sort_keys=True) + "\n")

@@ -19,10 +19,11 @@ import numpy as np
 from benchmark.errors import BenchError
 from benchmark.trainers import Trainer, TrainJob, TrainStep
 from legoeca.plugins import Option
+from legoeca.shards import read_manifest
 
 from .collect import HISTORIES, Table, collect_split
 from .features import FEATURES
-from .model import card_path, save_model
+from .model import card_path, save_model, write_card
 
 MARGINS = tuple(np.round(np.arange(-1.0, 4.01, 0.25), 2))
 PARAMS = {
@@ -131,8 +132,10 @@ def _train(job: TrainJob) -> str:
         nets[float(m)] = sum(v["fixed"] - v["broken"] for v in t.values())
     margin = max(nets, key=lambda m: (nets[m], m))
     gain = booster.feature_importance("gain")
+    made = read_manifest(Path(job.data)).config
     card = {
         "data": str(job.data),
+        "data_config": {k: made.get(k) for k in ("manuals", "seed", "noise", "manual", "splits")},
         "seed": job.seed,
         "margin": margin,
         "margin_from": "val split, fixes - breaks per step",
@@ -165,7 +168,7 @@ def _margin(job: TrainJob) -> str:
     card = json.loads(path.read_text())
     card["margin"] = float(job.options["margin"])
     card["margin_from"] = job.options.get("note") or "setwise chain on development seeds"
-    path.write_text(json.dumps(card, indent=2, sort_keys=True) + "\n")
+    write_card(model, card)
     return f"{path}: margin {card['margin']}"
 
 

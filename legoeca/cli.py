@@ -305,7 +305,7 @@ def generate(
     )
     pool = ExecutorConfig(executor, config.workers, scheduler, retries)
     if chosen is not None:
-        click.echo(chosen.projection(config.manuals, config.workers))
+        click.echo(chosen.projection(config.manuals, config.workers, config.n_shards))
     try:
         summary = run_generate(
             config,

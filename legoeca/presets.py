@@ -26,17 +26,53 @@ class Preset:
     cpu_seconds_per_manual: float  # measured: one worker's time per manual
     bytes_per_example: float  # measured: shard bytes per example
 
-    def projection(self, manuals: int, workers: int) -> str:
+    def projection(self, manuals: int, workers: int, shards: int | None = None) -> str:
         """One line: the examples, wall time and disk that `manuals` manuals of this preset
-        take on `workers` workers, at the reference machine's rates."""
+        take on `workers` workers (never more busy than there are `shards`, default one per
+        manual), at the reference machine's rates; readable at every size (a 1-manual run is
+        not rounded to zero)."""
         examples = manuals * self.examples_per_manual
-        hours = manuals * self.cpu_seconds_per_manual / max(workers, 1) / 3600
-        gib = examples * self.bytes_per_example / 2**30
+        busy = max(1, min(workers, shards or manuals))
+        seconds = manuals * self.cpu_seconds_per_manual / busy
+        size = examples * self.bytes_per_example
+        plural = "" if manuals == 1 else "s"
         return (
-            f"preset {self.name}: {manuals} manuals, about {examples / 1000:.0f}k examples; "
-            f"projected {hours:.1f} h with {workers} workers and {gib:.1f} GiB on disk "
+            f"preset {self.name}: {manuals:,} manual{plural}, about {_count(examples)} examples; "
+            f"projected {_duration(seconds)} with {workers} workers and {_size(size)} on disk "
             "(rates of the reference 2-core machine, docs/RESULTS.md)"
         )
+
+
+def _digits(x: float) -> str:
+    """`x` (>= 0) to three significant digits, at least (2.46, 41.3, 120, 1,234)."""
+    if x >= 100:
+        return f"{x:,.0f}"
+    return f"{x:.1f}" if x >= 10 else f"{x:.2f}"
+
+
+def _count(n: float) -> str:
+    """A projected count: whole below a thousand, else to three significant digits."""
+    if n < 1000:
+        return f"{n:.0f}"
+    scale = 10 ** (len(str(int(n))) - 3)
+    return f"{round(n / scale) * scale:,}"
+
+
+def _duration(seconds: float) -> str:
+    """Seconds, minutes or hours: the largest unit that leaves at least one whole unit."""
+    if seconds < 60:
+        return f"{_digits(seconds)} s"
+    if seconds < 3600:
+        return f"{_digits(seconds / 60)} min"
+    return f"{_digits(seconds / 3600)} h"
+
+
+def _size(nbytes: float) -> str:
+    """Bytes in KiB, MiB or GiB: the largest unit that leaves at least one whole unit."""
+    for unit, scale in (("GiB", 2**30), ("MiB", 2**20)):
+        if nbytes >= scale:
+            return f"{_digits(nbytes / scale)} {unit}"
+    return f"{_digits(nbytes / 2**10)} KiB"
 
 
 # rates from `perf/perf_generate.py --manuals 16 --workers 2` (preset paper) on the reference

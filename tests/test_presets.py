@@ -4,6 +4,7 @@ projection printed before the run, and clean errors."""
 from __future__ import annotations
 
 import json
+import re
 
 import pytest
 from click.testing import CliRunner
@@ -29,9 +30,43 @@ def test_the_paper_preset_aims_at_the_paper_count():
 def test_projection_is_the_rates_times_the_run():
     p = Preset("x", 100, "gaussian", 1000, 10.0, 36.0, 2**20)
     line = p.projection(manuals=200, workers=2)
-    # 200 manuals x 36 s / 2 workers = 1 h; 2000 examples x 1 MiB = 2.0 GiB
-    assert "200 manuals" in line and "about 2k examples" in line
-    assert "projected 1.0 h with 2 workers" in line and "2.0 GiB" in line
+    # 200 manuals x 36 s / 2 workers = 1 h; 2000 examples x 1 MiB = 1.95 GiB
+    assert "200 manuals" in line and "about 2,000 examples" in line
+    assert "projected 1.00 h with 2 workers" in line and "1.95 GiB" in line
+
+
+# the paper preset's rates when this test was written, fixed here so the expected lines stay
+PAPER_RATES = Preset("paper", 1429, "gaussian", 120_000, 84.3, 12.4, 26_500.0)
+
+
+@pytest.mark.parametrize(
+    "manuals, expected",
+    [
+        (1, "1 manual, about 84 examples; projected 12.4 s with 2 workers and 2.13 MiB"),
+        (2, "2 manuals, about 169 examples; projected 12.4 s with 2 workers and 4.26 MiB"),
+        (
+            1429,
+            "1,429 manuals, about 120,000 examples; projected 2.46 h with 2 workers and 2.97 GiB",
+        ),
+    ],
+)
+def test_projection_line_is_readable_at_every_size(manuals, expected):
+    # 1 manual keeps one worker busy (12.4 s), 2 keep two; no number rounds to zero
+    line = PAPER_RATES.projection(manuals=manuals, workers=2)
+    assert line.startswith(f"preset paper: {expected} on disk"), line
+
+
+def test_projection_counts_only_the_busy_workers():
+    # 8 manuals in one shard: one worker makes them all (8 x 12.4 s = 1.65 min)
+    assert "projected 1.65 min with 2 workers" in PAPER_RATES.projection(8, 2, shards=1)
+    assert "projected 49.6 s with 2 workers" in PAPER_RATES.projection(8, 2, shards=8)
+
+
+@pytest.mark.parametrize("manuals", [1, 2, 1429])
+def test_the_paper_preset_projects_no_zero(manuals):
+    line = get_preset("paper").projection(manuals=manuals, workers=2)
+    numbers = re.findall(r"about ([\d,.]+) examples; projected ([\d.]+) .* and ([\d.]+) ", line)
+    assert numbers and all(float(n.replace(",", "")) > 0 for n in numbers[0]), line
 
 
 def test_unknown_preset_is_a_user_error():
@@ -47,7 +82,7 @@ def test_preset_sets_noise_and_prints_projection_first(tmp_path):
     result = CliRunner().invoke(main, [*args, "--assembler", ASSEMBLER, "--no-progress", *TINY])
     assert result.exit_code == 0, result.output
     first = result.output.splitlines()[0]
-    assert first.startswith("preset paper: 1 manuals") and "projected" in first
+    assert first.startswith("preset paper: 1 manual,") and "projected" in first
     config = json.loads((out / "manifest.json").read_text())["config"]
     assert config["manuals"] == 1  # given on the command line: it wins
     assert NoiseConfig.from_dict(config["noise"]) == NoiseConfig.parse(PRESETS["paper"].noise)

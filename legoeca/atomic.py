@@ -15,6 +15,8 @@ import shutil
 from collections.abc import Iterator
 from pathlib import Path
 
+__all__ = ["TEMP_SUFFIX", "commit", "temp_path", "write_bytes", "write_text", "writing"]
+
 TEMP_SUFFIX = ".tmp"
 
 

@@ -4,7 +4,7 @@
 docs/models/default-assembler.md, "Speed") for every step of two small manuals: one clean image and
 two noisy copies at the default noise per step, drawn the way `legoeca.manual_records` draws them
 and assembled in that order (so caches that span the copies of one step are exercised). Regenerate
-only for an intended change of the algorithm: `python tests/test_assembler_pinned.py`. """
+only for an intended change of the algorithm: `python tests/test_assembler_pinned.py`."""
 
 from __future__ import annotations
 
@@ -52,6 +52,7 @@ def renderer():
         yield r
 
 
+@pytest.mark.slow
 def test_poses_match_the_pinned_outputs(renderer):
     pinned = json.loads(PINNED.read_text())
     got = assembled_poses(renderer)

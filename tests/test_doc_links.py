@@ -30,11 +30,11 @@ CITE = re.compile(rf"({PATH})`?(?:(?:,?\s*\(?|,?\s*\n[\s#:]*)(?:{QUOTED}|(§\d+(
 BARE_SECTION = re.compile(rf"({PATH})`?, ([A-Z][a-z]+)\b")
 LINK = re.compile(r"\]\(([^)\s]*)\)")
 FENCE = re.compile(r"^```.*?^```", re.S | re.M)
-#: Citations another branch fixes at merge: the module table of docs/ARCHITECTURE.md belongs to
-#: the refactor (its rows keep the old paths until then), and docs/reference/public-api.md is
-#: written by the public-surface work. `test_the_pending_citations_resolve` fails until both land.
-PENDING_FILE_ROWS = "docs/ARCHITECTURE.md"
-PENDING_PAGES = {"docs/reference/public-api.md"}
+#: Citations another branch fixes at merge (none now: the module table of docs/ARCHITECTURE.md
+#: and docs/reference/public-api.md have landed). A row file or page named here is reported by
+#: `citations()` as pending instead of being checked.
+PENDING_FILE_ROWS = ""
+PENDING_PAGES: set[str] = set()
 
 
 def _sources() -> list[Path]:
@@ -164,17 +164,6 @@ def test_sections_are_cited_in_quotes():
             if has_section(ROOT / m.group(1), m.group(2)) if (ROOT / m.group(1)).is_file() else 1:
                 bad.append(f"{path.relative_to(ROOT)}:{_line(text, m.start())}: {m.group(0)}")
     assert not bad, 'cite a section as docs/<page>.md, "Section":\n' + "\n".join(bad)
-
-
-@pytest.mark.xfail(
-    strict=True,
-    reason="waits for other branches: the ARCHITECTURE.md module table's rows and "
-    "docs/reference/public-api.md; once they resolve, empty the PENDING_* names above",
-)
-def test_the_pending_citations_resolve():
-    pending = [(where, page, sec) for where, page, sec, p in citations() if p]
-    bad = [f"{where}: {why}" for where, page, sec in pending if (why := problem(page, sec))]
-    assert pending and not bad, "\n".join(bad)
 
 
 @pytest.mark.parametrize(

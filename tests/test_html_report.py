@@ -16,12 +16,13 @@ from click.testing import CliRunner
 
 from benchmark.browser import find_chromium, load_page
 from benchmark.cli import main
-from benchmark.config import BenchConfig, manual_noises
-from benchmark.html_report import REPORT
+from benchmark.config import BenchConfig
 from benchmark.metrics import confusion, read_per_part
+from benchmark.runfolder import REPORT, STEPS
 from benchmark.runner import run_benchmark, run_metrics
+from benchmark.setwise import manual_noises
 from benchmark.sources import generated_manuals, manual_id
-from benchmark.steps import INDEX, STEPS_DIR, step_file, step_frames
+from benchmark.steps import INDEX, step_file, step_frames
 from legoeca.manual import ManualConfig
 from legoeca.render import Renderer
 
@@ -85,6 +86,7 @@ def cells(page: str, table_id: str) -> list[dict]:
     return [r for r in parser.rows if r["values"]]
 
 
+@pytest.mark.slow
 def test_report_numbers_equal_results_json(runs):
     out = runs / "random"
     page = (out / REPORT).read_text()
@@ -106,19 +108,20 @@ def test_report_numbers_equal_results_json(runs):
     assert found == conf
 
 
+@pytest.mark.slow
 def test_every_step_has_its_pictures(runs):
     out = runs / "random"
     df = read_per_part(out / "per_part.csv")
-    index = json.loads((out / STEPS_DIR / INDEX).read_text())
+    index = json.loads((out / STEPS / INDEX).read_text())
     steps = df.groupby(["manual", "step"]).size()
     for (m, k), n in steps.items():
         for kind in ("manual", "noisy", "asm", "cor"):
-            assert (out / STEPS_DIR / step_file(m, k, kind)).is_file()
+            assert (out / STEPS / step_file(m, k, kind)).is_file()
         for kind in ("manual", "asm", "cor"):
             assert len(index["boxes"][m][k][kind]) == n
     data = json.loads(re.search(r'id="report-data">(.*?)</script>', (out / REPORT).read_text())[1])
     assert len(data["steps"]) == len(steps)
-    assert data["runs"][0]["dir"] == STEPS_DIR
+    assert data["runs"][0]["dir"] == STEPS
 
 
 class Recorder:
@@ -172,6 +175,7 @@ def test_step_pictures_are_the_images_of_the_run(track, noise):
         assert np.array_equal(images["cor"], shown), k  # it kept every pose
 
 
+@pytest.mark.slow
 def test_two_runs_side_by_side(runs, tmp_path):
     page = tmp_path / "cmp.html"
     r = CliRunner().invoke(
@@ -183,13 +187,12 @@ def test_two_runs_side_by_side(runs, tmp_path):
     assert [x["attrs"]["data-row"] for x in rows] == ["assembler", "corrected", "corrected"]
     data = json.loads(re.search(r'id="report-data">(.*?)</script>', text)[1])
     names = ("identity", "random")
-    assert all(
-        d["dir"].endswith(f"{n}/{STEPS_DIR}") for d, n in zip(data["runs"], names, strict=True)
-    )
+    assert all(d["dir"].endswith(f"{n}/{STEPS}") for d, n in zip(data["runs"], names, strict=True))
     assert all(len(s["runs"]) == 2 for s in data["steps"])
     assert 'data-filter="differ"' in text
 
 
+@pytest.mark.slow
 def test_runs_on_other_manuals_seeds_or_tracks_are_refused(runs, tmp_path):
     other = tmp_path / "seed2"
     bench(other, "identity", seed=2)
@@ -208,27 +211,34 @@ def test_runs_on_other_manuals_seeds_or_tracks_are_refused(runs, tmp_path):
         (copy / "results.json").write_text(json.dumps(results))
         r = runner.invoke(main, ["report", str(runs / "identity"), str(copy), "--out", page])
         assert r.exit_code == 2 and f"runs differ in {key}:" in r.output, r.output
+    results["config"] = json.loads((runs / "random" / "results.json").read_text())["config"]
+    results["metrics_version"] += "-old"  # scored by other definitions: no comparison
+    (copy / "results.json").write_text(json.dumps(results))
+    r = runner.invoke(main, ["report", str(runs / "identity"), str(copy), "--out", page])
+    assert r.exit_code == 2 and "runs differ in metrics_version:" in r.output, r.output
     r = runner.invoke(main, ["report", str(runs / "identity"), str(runs / "random")])
     assert r.exit_code == 2 and "--out" in r.output
     r = runner.invoke(main, ["report", str(tmp_path)])
     assert r.exit_code == 2 and "results.json: file not found" in r.output
 
 
+@pytest.mark.slow
 def test_missing_pictures_are_drawn_again(runs, tmp_path):
     copy = tmp_path / "run"
     shutil.copytree(runs / "identity", copy)
-    shutil.rmtree(copy / STEPS_DIR)
+    shutil.rmtree(copy / STEPS)
     r = CliRunner().invoke(main, ["report", str(copy), "--no-progress"])
     assert r.exit_code == 0, r.output
-    for f in (runs / "identity" / STEPS_DIR).rglob("*"):
+    for f in (runs / "identity" / STEPS).rglob("*"):
         if f.is_file():
-            assert (
-                copy / STEPS_DIR / f.relative_to(runs / "identity" / STEPS_DIR)
-            ).read_bytes() == (f.read_bytes()), f.name
+            assert (copy / STEPS / f.relative_to(runs / "identity" / STEPS)).read_bytes() == (
+                f.read_bytes()
+            ), f.name
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(
-    find_chromium() is None, reason="chromium is not installed (apt-get install chromium)"
+    find_chromium() is None, reason="chromium is not installed: make system-deps (apt chromium)"
 )
 def test_report_in_headless_chromium(runs, tmp_path):
     shot = tmp_path / "report.png"

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import json
 
+import pytest
 from click.testing import CliRunner
 
 from benchmark.cli import main
@@ -22,6 +23,7 @@ def _run(tmp_path, name, *options):
     return res, out
 
 
+@pytest.mark.slow
 def test_a_third_party_corrector_gets_its_options(tmp_path):
     res, out = _run(tmp_path, "moved", "-o", "dx=1", "-o", "status=correct")
     assert res.exit_code == 0, res.output
@@ -114,13 +116,14 @@ def test_trainers_are_found_by_entry_point_too(monkeypatch, tmp_path):
 
 
 def test_the_core_names_no_model():
-    """The core CLI and loop import and name no model; listing the plug-ins imports no torch."""
+    """The core CLI, loop and plug-in tables import and name no model (models are entry points);
+    listing the plug-ins imports no torch."""
     import subprocess
     import sys
     from pathlib import Path
 
     root = Path(__file__).resolve().parents[1]
-    for name in ("cli.py", "runner.py", "setwise.py"):
+    for name in ("cli.py", "runner.py", "setwise.py", "registry.py", "trainers.py"):
         assert "scanet" not in (root / "benchmark" / name).read_text().lower(), name
     code = (
         "import sys; from click.testing import CliRunner; from benchmark.cli import main; "

@@ -47,7 +47,7 @@ def autocast(device: torch.device, precision: str = "fp32"):
 
 def versions() -> dict:
     """The versions a checkpoint records."""
-    from legoeca.shards.manifest import legoeca_version
+    from legoeca.shards import legoeca_version
 
     return {
         "legoeca": legoeca_version(),
@@ -141,7 +141,8 @@ def make_checkpoint(
         "epoch": epoch,
         "seed": seed,
         "history": history,
-        "best_val_loss": best,
+        "best_score": best,  # train.selection_score of best.pt's epoch
+        "best_val_loss": min((float(r["val_loss"]) for r in history), default=float("inf")),
         "dataset": dataset,
         "run": dict(run or {}),
         "versions": versions(),

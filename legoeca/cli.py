@@ -170,7 +170,11 @@ def render_manual(seed: int, out: Path, size: int, backend: str | None, style: s
 @click.option("--workers", type=WORKERS, default=None, help="Parallel shards [default: CPU cores].")
 @click.option("--seed", type=SEED, default=0, show_default=True, help="Master seed.")
 @click.option(
-    "--shard-size", type=MANUALS, default=16, show_default=True, help="Manuals per shard."
+    "--shard-size",
+    type=MANUALS,
+    default=None,
+    help="Manuals per shard [default: the size a resumed folder records, else one 32nd of "
+    "--manuals rounded up, 1 to 16, whatever --workers is].",
 )
 @click.option(
     "--noise",
@@ -254,7 +258,7 @@ def generate(
     out: Path,
     workers: int | None,
     seed: int,
-    shard_size: int,
+    shard_size: int | None,
     noise_text: str,
     assembler: str,
     assembler_options: tuple[str, ...],
@@ -272,7 +276,7 @@ def generate(
     """Generate (or resume) LEGO-ECA: labelled assembler errors in HDF5 shards."""
     from .executors import ExecutorConfig, TaskFailed
     from .genconfig import GenerateConfig, parse_steps
-    from .generate import ManualFailed, default_workers, run_generate
+    from .generate import ManualFailed, default_workers, recorded_shard_size, run_generate
     from .manual import ManualConfig
     from .noise import NoiseConfig
     from .plugins import ASSEMBLERS, check_options, find, parse_pairs
@@ -291,6 +295,8 @@ def generate(
         manual = ManualConfig(image_size=image_size, **parse_steps(steps_text))
     except ValueError as exc:
         raise UserError(f"--steps {steps_text!r}: {exc}") from None
+    if shard_size is None:  # a resumed folder's own size, else GenerateConfig's default
+        shard_size = recorded_shard_size(out)
     config = GenerateConfig(
         manuals=manuals,
         seed=seed,

@@ -23,6 +23,20 @@ PAPER_MANUALS = 1429
 RUN_ONLY = ("workers", "backend")
 
 
+#: the most manuals a shard holds when --shard-size is not given
+MAX_DEFAULT_SHARD = 16
+#: the default shard size splits a run into at least this many shards, until shards are full
+DEFAULT_MIN_SHARDS = 32
+
+
+def default_shard_size(manuals: int) -> int:
+    """The shard size when none is given: a function of the manual count only, never of the
+    workers, so the bytes stay a pure function of seed and config; enough shards that a small
+    run keeps every worker busy (8 manuals: 8 shards of 1), 16 manuals from 481 manuals on
+    (docs/reference/shards.md, "Shard size")."""
+    return max(1, min(MAX_DEFAULT_SHARD, math.ceil(manuals / DEFAULT_MIN_SHARDS)))
+
+
 def content_config(config: dict) -> dict:
     """A config dict (``GenerateConfig.to_dict``, a manifest's ``config``) without its run-only
     settings: what must match for a resume or a merge, and what a card states."""
@@ -35,7 +49,8 @@ class GenerateConfig:
 
     manuals: int = PAPER_MANUALS
     seed: int = 0
-    shard_size: int = 16
+    #: manuals per shard; None: :func:`default_shard_size` of the manuals (recorded resolved)
+    shard_size: int | None = None
     noise: NoiseConfig = field(default_factory=NoiseConfig)
     manual: ManualConfig = field(default_factory=ManualConfig)
     splits: tuple[float, float, float] = DEFAULT_SPLITS  # train / val / test, by manual
@@ -49,6 +64,8 @@ class GenerateConfig:
     def __post_init__(self) -> None:
         if self.manuals < 1:
             raise UserError(f"--manuals must be at least 1, got {self.manuals}")
+        if self.shard_size is None:
+            object.__setattr__(self, "shard_size", default_shard_size(self.manuals))
         if self.shard_size < 1:
             raise UserError(f"--shard-size must be at least 1, got {self.shard_size}")
         if self.workers < 1:

@@ -1,6 +1,7 @@
 """Generate LEGO-ECA: the parallel, resumable runner that writes a dataset's shards.
 
-`run_generate` writes shards of `shard_size` manuals in parallel (legoeca.executors: loky or
+`run_generate` writes shards of `shard_size` manuals (given, or a function of the manual count
+only: `genconfig.default_shard_size`) in parallel (legoeca.executors: loky or
 Dask; each task builds its own tools, `legoeca.tools`, and is the one writer of its shard), each
 manual's records made by `legoeca.manual_records` (a pure function of config and index), so
 the bytes of every shard depend on the seed and the config (`legoeca.genconfig`) only, never on
@@ -144,6 +145,17 @@ def _prepare_out_dir(out_dir: Path) -> None:
         probe.unlink()
     except OSError as exc:
         raise UserError(f"cannot write to {out_dir}: {exc.strerror or exc}") from None
+
+
+def recorded_shard_size(out_dir: Path | str) -> int | None:
+    """The shard size the dataset in `out_dir` was made with, None when it holds none: a run
+    without ``--shard-size`` resumes a folder with its recorded size, so a dataset made under
+    another default still resumes (docs/reference/shards.md, "Shard size")."""
+    if not (Path(out_dir) / MANIFEST).is_file():
+        return None
+    size = read_manifest(Path(out_dir)).config.get("shard_size")
+    # anything but a size leaves the default, and the resume check names the difference
+    return size if type(size) is int and size >= 1 else None
 
 
 def _resume_plan(config: GenerateConfig, out_dir: Path, log: Callable[[str], None]) -> Manifest:

@@ -4,7 +4,8 @@ against today's default (one 32nd of the manuals: 8 shards of 1; docs/reference/
 "Shard size"), in turns in one run. For each: wall seconds, CPU seconds of the whole process
 tree (sampled from /proc, so loky's workers count even when nobody waits for them), CPU over
 wall (W busy workers give about W), the shards made, and the load average before and after
-(on a shared machine CPU over wall is capped by the share the others leave).
+(on a shared machine CPU over wall is capped by the share the others leave, so the CPU by
+process is printed too: the processes with at least a fifth of the CPU are the busy ones).
 
     python perf/perf_small_run.py --manuals 8 --workers 2 --out /tmp/psr
 """
@@ -61,12 +62,16 @@ def run(args: list[str], out: Path) -> dict:
         raise SystemExit(f"legoeca generate {' '.join(args)} failed ({proc.returncode})")
     manifest = json.loads((out / "manifest.json").read_text())
     cpu = sum(seen.values())
+    # CPU by process, largest first: the busy workers show whatever share the machine leaves
+    by_process = sorted((round(v, 1) for v in seen.values()), reverse=True)
     return {
         "args": args,
         "wall_s": round(wall, 2),
         "cpu_s": round(cpu, 2),
         "cpu_over_wall": round(cpu / wall, 3),
         "processes": len(seen),
+        "cpu_by_process": by_process,
+        "busy_processes": sum(v >= 0.2 * cpu for v in by_process),
         "shard_size": manifest["config"]["shard_size"],
         "shards": len(manifest["shards"]),
         "load_before": [round(v, 2) for v in load0],
@@ -103,7 +108,8 @@ def measure(a: argparse.Namespace) -> None:
                 f"{name:22s} shards {row['shards']:2d} (size {row['shard_size']:2d}) "
                 f"wall {row['wall_s']:7.1f} s  cpu {row['cpu_s']:7.1f} s  "
                 f"cpu/wall {row['cpu_over_wall']:.2f}  load {row['load_before'][0]:.1f}"
-                f"->{row['load_after'][0]:.1f}",
+                f"->{row['load_after'][0]:.1f}  busy {row['busy_processes']} "
+                f"(cpu s by process {row['cpu_by_process'][:4]})",
                 flush=True,
             )
     (a.out / "perf_small_run.json").write_text(json.dumps(rows, indent=1))

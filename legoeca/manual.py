@@ -17,7 +17,7 @@ from .assembly import Assembly, Placement, Pose
 from .camera import Camera
 from .colors import LDRAW_COLORS
 from .parts import Catalog, default_catalog
-from .seeds import manual_layout_rng
+from .seeds import manual_layout_rng, remake_seed
 from .visibility import view_basis, visible_shares
 
 # Relative frequency of each kind among the parts a step adds (base plates excluded).
@@ -242,20 +242,26 @@ class _Sampler:
         )
 
 
-def generate_manual(
-    seed: int, config: ManualConfig | None = None, catalog: Catalog | None = None
-) -> Manual:
-    """The manual of a seed: a base, then steps of 1-5 parts, each valid on the shape so far."""
-    config = config or ManualConfig()
-    catalog = catalog or default_catalog()
-    s = _Sampler(seed, config, catalog)
+#: a layout ends at its drawn step count, or after this many steps that placed no part
+MAX_STALLS = 20
+#: a layout that ends below ``min_steps`` is made again from ``seeds.remake_seed(seed, 1)``,
+#: ``(seed, 2)``, ..., at most this many times; if every one ends short, the longest is kept
+MAX_REMAKES = 16
+
+
+def _layout(
+    layout_seed: int, config: ManualConfig, catalog: Catalog
+) -> tuple[list[Step], Assembly]:
+    """The steps drawn from one layout seed's stream, and the shape they build: a base, then
+    steps of 1-5 parts until the drawn step count or MAX_STALLS steps that placed nothing."""
+    s = _Sampler(layout_seed, config, catalog)
     shape = Assembly(catalog)
     base = s.base()
     shape.add(base)
     steps = [Step([base])]
     target = s.n_steps()
     stalls = 0
-    while len(steps) < target and stalls < 20:
+    while len(steps) < target and stalls < MAX_STALLS:
         want = s.n_parts()
         kinds = [s.part_id() for _ in range(int(s.rng.integers(1, 3)))]
         colors = [s.color() for _ in kinds]
@@ -275,6 +281,29 @@ def generate_manual(
             continue
         shape = work
         steps.append(Step(placed))
+    return steps, shape
+
+
+def generate_manual(
+    seed: int, config: ManualConfig | None = None, catalog: Catalog | None = None
+) -> Manual:
+    """The manual of a seed: a base, then steps of 1-5 parts, each valid on the shape so far.
+
+    Its layout is drawn from the seed's own stream; one that stalls below ``min_steps`` is made
+    again from the derived seeds ``remake_seed(seed, 1)``, ``(seed, 2)``, ... until one reaches
+    it (the longest after MAX_REMAKES), so a manual that reaches its range keeps the bytes it
+    always had, and every manual stays a pure function of its seed, which it keeps
+    (docs/reference/conventions.md §6)."""
+    config = config or ManualConfig()
+    catalog = catalog or default_catalog()
+    steps, shape = best = _layout(seed, config, catalog)
+    for attempt in range(1, MAX_REMAKES + 1):
+        if len(steps) >= config.min_steps:
+            break
+        steps, shape = _layout(remake_seed(seed, attempt), config, catalog)
+        if len(steps) > len(best[0]):  # the first of the longest, when none reaches the range
+            best = steps, shape
+    steps, shape = best
     camera = Camera.fit_points(
         shape.vertices_ldu(),
         elevation=config.elevation,

@@ -38,6 +38,7 @@ class Purpose(IntEnum):
     NOISE = 0x9015E  # one noisy copy of a step image (generation)
     COPIES = 0xC0B1E5  # how many noisy copies a step gets (generation)
     SIGMA = 0x516A  # the one noise sigma of a whole manual, under ``per=manual`` (generation)
+    REMAKE = 0x4E3A4E  # the layout seed of a manual made again after stalling below min_steps
 
 
 class BenchPurpose(IntEnum):
@@ -64,6 +65,17 @@ def split_of(seed: int, fractions: tuple[float, float, float] = DEFAULT_SPLITS) 
 def manual_layout_rng(seed: int) -> np.random.Generator:
     """The generator the manual generator draws a manual's content from."""
     return np.random.default_rng(np.random.SeedSequence([seed, int(Purpose.MANUAL_LAYOUT)]))
+
+
+def remake_seed(seed: int, attempt: int) -> int:
+    """The layout seed of remake ``attempt`` (1, 2, ...) of the manual with seed ``seed``, made
+    again because its layout stalled below ``min_steps``: SeedSequence(seed, attempt, REMAKE),
+    a 63-bit int; the manual keeps ``seed`` as its seed (its noise and split streams)."""
+    if attempt < 1:
+        raise ValueError(f"a remake's attempt counts from 1, got {attempt}")
+    seq = np.random.SeedSequence([seed, attempt, int(Purpose.REMAKE)])
+    hi, lo = seq.generate_state(2, np.uint32)
+    return int((int(hi) << 32 | int(lo)) >> 1)
 
 
 def noise_rng(seed: int, step: int, copy: int) -> np.random.Generator:

@@ -15,6 +15,8 @@ PINNED_MANUAL_SEEDS = {
     (7, 123): 1464726228321643599,
 }
 PINNED_SPLITS = ["train", "test", "train", "val", "train", "train", "val"] + ["train"] * 5
+#: remake_seed(123, 1), computed when the remake stream was added (docs/reference/seeds.md)
+REMAKE_123_1 = 6648061728396123504
 PINNED_BENCH_SEEDS = [1099511627796, 1099511627807, 1099511627830, 1099511627832]
 
 
@@ -35,6 +37,16 @@ def test_generation_streams_are_pinned():
     assert seeds.copies_rng(123, 4).random() == 0.4470445162670591
     assert seeds.manual_layout_rng(99).random() == 0.46856583672118735
     assert seeds.manual_sigma_rng(123).random() == 0.004206778883122597
+    assert seeds.remake_seed(123, 1) == REMAKE_123_1
+
+
+def test_remake_seeds_are_their_own_stream():
+    made = [seeds.remake_seed(6375474603054492659, a) for a in range(1, 5)]
+    assert len(set(made)) == 4 and all(0 <= s < 2**63 for s in made)
+    assert seeds.remake_seed(7, 1) != seeds.remake_seed(8, 1)
+    assert 6375474603054492659 not in made and seeds.remake_seed(0, 1) != seeds.manual_seed(0, 1)
+    with pytest.raises(ValueError, match="counts from 1"):
+        seeds.remake_seed(7, 0)
 
 
 def test_benchmark_streams_are_pinned():

@@ -40,7 +40,8 @@ pytestmark = [
     pytest.mark.skipif(
         bool(missing),
         reason=f"SLURM/munge not installed (no {', '.join(missing)} on PATH): `make "
-        "cluster-deps` installs Debian's slurmctld slurmd slurm-client munge (docs/CLUSTER.md)",
+        "cluster-deps` installs Debian's slurmctld slurmd slurm-client munge "
+        "(docs/guide/cluster.md)",
     ),
     pytest.mark.skipif(
         importlib.util.find_spec("dask_jobqueue") is None,

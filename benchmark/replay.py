@@ -112,7 +112,7 @@ def wrong_history(
     correct: Callable[[StepView], tuple[Pose, ...]] | None = None,
 ) -> Iterator[ReplayStep]:
     """The benchmark's chain on one manual (``noise`` is the manual's own, as
-    :func:`benchmark.config.manual_noises` gives it): the assembler on the history so far,
+    :func:`benchmark.setwise.manual_noises` gives it): the assembler on the history so far,
     then ``correct`` (default: keep the assembler's poses, the ``identity`` chain)."""
     from legoeca.scene import step_images
 

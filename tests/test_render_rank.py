@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from benchmark.config import BenchConfig, manual_noises
+from benchmark.config import BenchConfig
 from benchmark.renderrank.candidates import FROM_RC, FROM_SWEEP, canonical_key, merge
 from benchmark.renderrank.collect import collect_split, labels
 from benchmark.renderrank.corrector import RenderRankCorrector
@@ -19,6 +19,7 @@ from benchmark.renderrank.model import SHIPPED, load_model
 from benchmark.renderrank.train import fit
 from benchmark.replay import true_history, wrong_history
 from benchmark.runner import run_benchmark, run_metrics
+from benchmark.setwise import manual_noises
 from benchmark.sources import generated_manuals
 from legoeca.assembly import Assembly, Placement, Pose, same_pose
 from legoeca.manual import ManualConfig

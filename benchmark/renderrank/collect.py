@@ -19,8 +19,9 @@ from pathlib import Path
 
 import numpy as np
 
-from benchmark.config import DEFAULT_NOISE, manual_noises
 from benchmark.replay import ReplayStep, true_history, wrong_history
+from benchmark.setwise import manual_noises
+from benchmark.tracks import DEFAULT_NOISE
 from legoeca import atomic
 from legoeca.assembly import same_pose
 

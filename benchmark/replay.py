@@ -18,14 +18,15 @@ camera, predicted shape, listed parts, assembler poses) and, apart, the step's t
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
 from benchmark.correctors.base import StepView, ViewPart
+from benchmark.setwise import manual_noises
 from benchmark.sources import with_image_size
-from benchmark.tracks import get_track
+from benchmark.tracks import DEFAULT_TRACK, get_track
 from legoeca.assembly import Assembly, Placement, Pose
 from legoeca.camera import Camera
 from legoeca.manual import Manual
@@ -33,6 +34,8 @@ from legoeca.noise import NoiseConfig, apply_noise
 from legoeca.seeds import bench_noise_rng
 from legoeca.step import assemble, listed_parts
 from legoeca.tools import Tools
+
+__all__ = ["ReplayStep", "chain_noises", "true_history", "wrong_history"]
 
 
 @dataclass(frozen=True)
@@ -102,6 +105,15 @@ def _shape_before(manual: Manual, step: int) -> Assembly:
     return Assembly.from_placements(placed, default_catalog(), check=False)
 
 
+def chain_noises(
+    seeds: Sequence[int], run_seed: int, noise: str | None = None
+) -> list[NoiseConfig]:
+    """The noise of each manual of a benchmark run of ``run_seed`` over ``seeds``, as the
+    benchmark draws it (:func:`benchmark.setwise.manual_noises`); by default the `eca` track's
+    calibrated noise."""
+    return manual_noises(noise or get_track(DEFAULT_TRACK).noise, run_seed, list(seeds))
+
+
 def wrong_history(
     manual: Manual,
     tools: Tools,
@@ -112,7 +124,7 @@ def wrong_history(
     correct: Callable[[StepView], tuple[Pose, ...]] | None = None,
 ) -> Iterator[ReplayStep]:
     """The benchmark's chain on one manual (``noise`` is the manual's own, as
-    :func:`benchmark.setwise.manual_noises` gives it): the assembler on the history so far,
+    :func:`chain_noises` gives it): the assembler on the history so far,
     then ``correct`` (default: keep the assembler's poses, the ``identity`` chain)."""
     from legoeca.scene import step_images
 

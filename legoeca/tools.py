@@ -12,6 +12,9 @@ from typing import Any
 from .parts import Catalog, default_catalog
 from .plugins import ASSEMBLERS, Kind, PluginEnv, build
 
+#: What a trainer may open for itself (docs/reference/public-api.md).
+__all__ = ["Tools", "open_tools"]
+
 
 @dataclass
 class Tools:

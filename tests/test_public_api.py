@@ -44,7 +44,12 @@ PUBLIC = (
     "legoeca.configdiff",
     "legoeca.atomic",
     "benchmark.errors",
+    "legoeca.tools",
     "benchmark.correctors.base",
+    "benchmark.correctors.render_compare",
+    "benchmark.correctors.sprites",
+    "benchmark.correctors.features",
+    "benchmark.replay",
     "benchmark.trainers",
 )
 PLUGIN_GROUPS = ("legoeca.assemblers", "legoeca.correctors", "legoeca.trainers")
@@ -148,7 +153,7 @@ from legoeca.shards.writer import LIBVER
 from legoeca.shards import append_rows, LIBVER
 import legoeca.shards.handles
 from ..registry import CORRECTORS
-from legoeca import tools
+from legoeca import generate
 
 def later():
     from legoeca.assemblers.lifting import connection_candidates
@@ -167,7 +172,7 @@ import numpy
         "legoeca.shards.LIBVER is not in its __all__",
         "import legoeca.shards.handles (not a public module)",
         "from benchmark.registry import CORRECTORS (not public)",
-        "from legoeca import tools (not public)",
+        "from legoeca import generate (not public)",
         "from legoeca.assemblers.lifting import connection_candidates (not public)",
         "import legoeca.shards.reader (not a public module)",
     ]

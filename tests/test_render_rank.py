@@ -22,6 +22,7 @@ from benchmark.runner import run_benchmark, run_metrics
 from benchmark.setwise import manual_noises
 from benchmark.sources import generated_manuals
 from legoeca.assembly import Assembly, Placement, Pose, same_pose
+from legoeca.executors import ExecutorConfig
 from legoeca.manual import ManualConfig
 from legoeca.parts import default_catalog
 from legoeca.plugins import PluginEnv
@@ -53,7 +54,7 @@ def tiny_data(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def train_table(tiny_data):
-    return collect_split(tiny_data, "train", run_seed=5, workers=1)
+    return collect_split(tiny_data, "train", run_seed=5)
 
 
 @pytest.fixture(scope="module")
@@ -63,7 +64,7 @@ def tools():
 
 
 def test_features_are_deterministic_and_the_same_with_one_and_two_workers(tiny_data, train_table):
-    again = collect_split(tiny_data, "train", run_seed=5, workers=2)
+    again = collect_split(tiny_data, "train", run_seed=5, executor=ExecutorConfig(workers=2))
     assert train_table.x.shape[1] == len(FEATURES) and len(train_table.sizes) > 4
     assert np.isfinite(train_table.x).all()
     for a, b in zip(dataclasses.astuple(train_table), dataclasses.astuple(again), strict=True):

@@ -14,6 +14,8 @@ from __future__ import annotations
 
 import numpy as np
 
+__all__ = ["COMPARES"]  # the public part (docs/reference/public-api.md)
+
 COMPARES = ("rgb", "robust")
 DARK = 48.0  # grey levels added to the brightness a chromaticity is divided by (dark pixels)
 CHROMA_SCALE = 96.0  # chromaticity in about the range of an RGB channel

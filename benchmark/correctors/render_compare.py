@@ -11,17 +11,11 @@ step plus the step's other parts at their current poses) and S_p the part's own 
 dE < 0 means the part at p explains the manual better than what lies behind it. The squared
 error keeps dE unbiased under zero-mean pixel noise, so the same rule serves the noisy view.
 
-Alternatives are every placement that mates a connection point of the part with a free one
-of the predicted shape (all distinct yaws), plus lattice poses within a few studs of the
-assembler's pose at the heights of the shape's free studs (ground poses on an empty shape).
-A cheap pass on a subsample of the part's pixels (occlusion ignored) keeps the best few;
-those are scored exactly (occlusion by depth). The best *valid* one replaces the assembler's
-pose only if it beats it by a margin proportional to the part's pixel count, which keeps
-correct parts in place (low MPR). A *loose* pose (overlapping nothing but not locked on,
-which happens when the part it sits on was misplaced in an earlier step) needs twice that
-margin over both the assembler's pose and the best valid one. Parts are revisited once if
-anything moved. The part's pixels come from sprites (``sprites.py``): rendered once per
-type, colour and yaw, pasted at the nearest pixel.
+Candidates (docs/models/render-compare.md, "Candidates and the margin"): placements that mate
+a connection point with a free one of the predicted shape, and lattice poses near the
+assembler's at free-stud heights; a cheap pass keeps the best few, scored exactly; the best
+valid one replaces the assembler's pose only past a margin per sprite pixel (twice that for a
+loose pose); parts are revisited once if anything moved. Sprites: ``sprites.py``.
 """
 
 from __future__ import annotations
@@ -40,6 +34,16 @@ from legoeca.scene import scene_items
 from .base import CorrectorEnv, Decision, StepView
 from .features import COMPARES, features, paper_of
 from .sprites import Placed, SpriteCache
+
+#: What a corrector built on render-compare may use (docs/reference/public-api.md).
+__all__ = [
+    "BIG",
+    "HARD_REASONS",
+    "Frame",
+    "RenderCompareConfig",
+    "RenderCompareCorrector",
+    "visible_errors",
+]
 
 BIG = np.float32(3 * 255.0**2)  # cost of a pixel that falls outside the image
 BITS = 20  # bits per coordinate when candidate rows are packed into one int64
@@ -115,7 +119,7 @@ class RenderCompareCorrector:
             scene_items(view.shape.placements, catalog), cam, color=True, masks=False, depth=True
         )
         rest = features(before.color, compare)
-        frame = _Frame(manual, rest, before.depth.astype(np.float32))
+        frame = Frame(manual, rest, before.depth.astype(np.float32))
         # the poses each part was last kept under: the same poses give the same answer again
         kept: list[list[Pose] | None] = [None] * len(poses)
         for _ in range(self.config.passes):
@@ -152,7 +156,7 @@ class RenderCompareCorrector:
         return (view.parts[i].part_id, view.parts[i].color, pose.yaw)
 
     def _best(
-        self, view: StepView, i: int, current: Pose, shape: Assembly, frame: _Frame
+        self, view: StepView, i: int, current: Pose, shape: Assembly, frame: Frame
     ) -> Pose | None:
         """The alternative that beats the current pose by the margin, else None."""
         scored = self.scored(view, i, current, shape, frame)
@@ -164,7 +168,7 @@ class RenderCompareCorrector:
         i: int,
         current: Pose,
         shape: Assembly,
-        frame: _Frame,
+        frame: Frame,
         cands: np.ndarray | None = None,
     ) -> Scored | None:
         """Part i's candidates (default: :meth:`_candidates`), their cheap scores, and the
@@ -249,7 +253,7 @@ class RenderCompareCorrector:
         view: StepView,
         key: tuple[str, int, int],
         rows: np.ndarray,
-        frame: _Frame,
+        frame: Frame,
         samples: int | None = None,
     ) -> np.ndarray:
         """Cheap dE of many candidates of one yaw: a pixel subsample (``samples`` pixels,
@@ -335,7 +339,7 @@ def _visible(placed: Placed, spr, depth: np.ndarray, tol: float) -> np.ndarray:
     return s.mask[spr] & ((depth == 0) | (d < depth + tol))
 
 
-class _Frame:
+class Frame:
     """The images one step is scored against: the manual, and the render of the rest.
 
     The rest starts as the render of the predicted shape before the step; ``rest`` pastes
@@ -407,7 +411,7 @@ def _paste(color: np.ndarray, depth: np.ndarray, placed: Placed, tol: float) -> 
     depth[img][vis] = (placed.sprite.depth[spr] + np.float32(placed.depth_shift))[vis]
 
 
-def _delta(placed: Placed, frame: _Frame, tol: float) -> float:
+def _delta(placed: Placed, frame: Frame, tol: float) -> float:
     """Exact dE of one pasted sprite (module docstring); pixels off the image cost BIG."""
     got = visible_errors(placed, frame, tol)
     if got is None:
@@ -418,7 +422,7 @@ def _delta(placed: Placed, frame: _Frame, tol: float) -> float:
 
 
 def visible_errors(
-    placed: Placed, frame: _Frame, tol: float
+    placed: Placed, frame: Frame, tol: float
 ) -> tuple[np.ndarray, np.ndarray, float] | None:
     """Per visible pixel of a pasted sprite, its own squared error to the manual and the
     rest's there, and how many of its pixels fall off the image (None: all of them).

@@ -20,6 +20,8 @@ from legoeca.camera import Camera
 from legoeca.colors import rgb
 from legoeca.parts import Catalog
 
+__all__ = ["Placed"]  # the public part (docs/reference/public-api.md)
+
 PAD = 3  # pixels kept free around each sprite (edge lines, rounding)
 
 SpriteKey = tuple[str, int, int]  # (part id, LDraw colour, yaw)

@@ -7,23 +7,23 @@ rule: lattice position and symmetry-equivalent yaw; twins interchangeable), unle
 part of the same type already sits there at its current pose (moving onto a place a twin
 holds is no fix). Features come from the corrector's own code path, in its first pass (the
 other parts at the assembler's poses), so training and inference see the same numbers.
-Manuals are spread over worker processes in contiguous chunks; a table depends on the
-manuals and seeds only, never on the worker count.
+Each manual is one task of the trainer's executor (local processes, Dask, SLURM); a table
+depends on the manuals and seeds only, never on the executor or the worker count.
 """
 
 from __future__ import annotations
 
+import contextlib
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from benchmark.replay import ReplayStep, true_history, wrong_history
-from benchmark.setwise import manual_noises
-from benchmark.tracks import DEFAULT_NOISE
+from benchmark.replay import ReplayStep, chain_noises, true_history, wrong_history
 from legoeca import atomic
 from legoeca.assembly import same_pose
+from legoeca.executors import ExecutorConfig, open_executor
 
 HISTORIES = ("true", "wrong")
 
@@ -128,20 +128,21 @@ def collect_split(
     data: Path,
     split: str,
     run_seed: int,
-    workers: int = 1,
+    executor: ExecutorConfig | None = None,
     image_size: int | None = None,
-    noise: str = DEFAULT_NOISE,
+    noise: str | None = None,
     limit: int | None = None,
     cache: Path | None = None,
 ) -> Table:
     """The table of a dataset split (at most ``limit`` manuals), in stored manual order; the
-    wrong histories use the benchmark's noise stream of ``run_seed``. With ``cache``, each
-    manual's table is kept there as it is done and reused by a later call (a resumed run)."""
-    from legoeca.executors import ExecutorConfig, LocalExecutor
+    wrong histories use the benchmark's noise stream of ``run_seed`` (``noise`` default: the
+    `eca` track's). Manuals run as tasks of ``executor`` (default: here, one process). With
+    ``cache``, each manual's table is kept there as it is done and reused by a later call (a
+    resumed run)."""
     from legoeca.shards import open_dataset
 
     seeds = [e.seed for e in open_dataset(data).manual_entries(split)][:limit]
-    noises = manual_noises(noise, run_seed, seeds)
+    noises = chain_noises(seeds, run_seed, noise)
     done: dict[int, Table] = {}
     tasks, numbers = [], []
     for i, (seed, n) in enumerate(zip(seeds, noises, strict=True)):
@@ -151,16 +152,19 @@ def collect_split(
             continue
         tasks.append((str(data), split, [seed], [n], run_seed, image_size))
         numbers.append((i, path))
-    if workers == 1:
-        results = enumerate(collect_chunk(*t) for t in tasks)
-    else:
-        pool = LocalExecutor(ExecutorConfig(workers=workers))
-        results = pool.map_unordered(collect_chunk, tasks, [f"manual {t[2][0]}" for t in tasks])
-    for k, table in results:
-        i, path = numbers[k]
-        done[i] = table
-        if path is not None:
-            save_table(table, path)
+    config = executor or ExecutorConfig()
+    with contextlib.ExitStack() as stack:
+        if config.kind == "local" and config.workers == 1:
+            results = enumerate(collect_chunk(*t) for t in tasks)
+        else:
+            pool = stack.enter_context(open_executor(config))
+            names = [f"manual {t[2][0]}" for t in tasks]
+            results = pool.map_unordered(collect_chunk, tasks, names)
+        for k, table in results:
+            i, path = numbers[k]
+            done[i] = table
+            if path is not None:
+                save_table(table, path)
     return Table.join([done[i] for i in range(len(seeds))])
 
 

@@ -21,9 +21,9 @@ from benchmark.correctors.base import CorrectorEnv, StepView
 from benchmark.correctors.features import COMPARES
 from benchmark.correctors.render_compare import (
     HARD_REASONS,
+    Frame,
     RenderCompareConfig,
     RenderCompareCorrector,
-    _Frame,
 )
 from legoeca.assembly import Assembly, Pose
 from legoeca.plugins import Option
@@ -85,7 +85,7 @@ class RenderRankCorrector(RenderCompareCorrector):
         self.margin = float(given) if given is not None else getattr(self.model, "margin", 0.0)
 
     def _best(
-        self, view: StepView, i: int, current: Pose, shape: Assembly, frame: _Frame
+        self, view: StepView, i: int, current: Pose, shape: Assembly, frame: Frame
     ) -> Pose | None:
         cands, x = self.table(view, i, current, shape, frame)
         if self.recorder is not None:
@@ -100,7 +100,7 @@ class RenderRankCorrector(RenderCompareCorrector):
         return None
 
     def table(
-        self, view: StepView, i: int, current: Pose, shape: Assembly, frame: _Frame
+        self, view: StepView, i: int, current: Pose, shape: Assembly, frame: Frame
     ) -> tuple[Candidates, np.ndarray]:
         """Part i's merged candidates (row 0 the current pose) and their feature matrix."""
         cfg, rk = self.config, self.rank

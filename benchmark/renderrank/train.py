@@ -110,7 +110,7 @@ def _tables(job: TrainJob, out: Path, limit: int | None) -> tuple[Table, Table, 
     tables = {}
     for split in ("train", "val"):
         job.say(f"render-rank: collecting {split} (true and wrong histories, {workers} workers)")
-        tables[split] = collect_split(job.data, split, job.seed, workers, limit=limit, cache=cache)
+        tables[split] = collect_split(job.data, split, job.seed, job.pool, limit=limit, cache=cache)
     return tables["train"], tables["val"], time.perf_counter() - t0
 
 

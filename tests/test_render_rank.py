@@ -11,7 +11,17 @@ import numpy as np
 import pytest
 
 from benchmark.config import BenchConfig
-from benchmark.renderrank.candidates import FROM_RC, FROM_SWEEP, canonical_key, merge
+from benchmark.correctors.render_compare import HARD_REASONS
+from benchmark.renderrank.candidates import (
+    FROM_RC,
+    FROM_SWEEP,
+    HARD,
+    LOOSE,
+    VALID,
+    canonical_key,
+    merge,
+    validity_classes,
+)
 from benchmark.renderrank.collect import collect_split, labels
 from benchmark.renderrank.corrector import RenderRankCorrector
 from benchmark.renderrank.features import FEATURES
@@ -73,6 +83,29 @@ def test_features_are_deterministic_and_the_same_with_one_and_two_workers(tiny_d
     assert set(train_table.groups[:, 3]) == {0, 1}
     starts = train_table.starts()
     assert train_table.y.sum() > 0 and (train_table.y[starts] == 0).any()
+
+
+def test_validity_classes_are_what_each_check_says_on_real_shapes():
+    """The vectorised classes equal ``Assembly.check``'s reason, pose by pose, on the shapes
+    of a real manual and poses all around them (every class must occur)."""
+    catalog = default_catalog()
+    manual = generated_manuals(1, 21)[0]
+    rng = np.random.default_rng(1)
+    seen = set()
+    shape = Assembly(catalog)
+    for step in manual.steps:
+        for p in step.parts:
+            rows = rng.integers([-30, -2, -30, 0], [30, 14, 30, 4], size=(150, 4))
+            poses = [Pose.from_half(*(int(v) for v in r)) for r in rows]
+            poses += [p.pose, dataclasses.replace(p.pose, yaw=(p.pose.yaw + 1) % 4)]
+            got = validity_classes(shape, p.part_id, poses)
+            reasons = [shape.check(p.part_id, q) for q in poses]
+            want = [VALID if r is None else HARD if r in HARD_REASONS else LOOSE for r in reasons]
+            assert got.tolist() == want
+            seen |= set(want)
+        for p in step.parts:
+            shape.add(Placement(p.part_id, p.pose, p.color), check=False)
+    assert seen == {VALID, LOOSE, HARD}
 
 
 def test_merging_keeps_every_planted_pose_once_per_symmetry_class():

@@ -70,17 +70,16 @@ class RenderCompareConfig:
 
 @dataclass(frozen=True)
 class Scored:
-    """One part's search (``RenderCompareCorrector.scored``): the candidate rows
-    (hx, y, hz, yaw), their cheap dE, the indices of the finalists, the finalists' exact
-    (dE, pose), the current pose's exact dE and sprite, and the margin it must be beaten by."""
+    """One part's search (``RenderCompareCorrector.scored``)."""
 
-    cands: np.ndarray
-    rough: np.ndarray
-    order: np.ndarray
-    finals: list[tuple[float, Pose]]
-    here: float
-    need: float
-    placed: Placed
+    cands: np.ndarray  # candidate rows (hx, y, hz, yaw)
+    rough: np.ndarray  # their cheap dE
+    order: np.ndarray  # the finalists' indices
+    finals: list[tuple[float, Pose]]  # the finalists' exact (dE, pose)
+    here: float  # the current pose's exact dE
+    need: float  # the margin it must be beaten by
+    placed: Placed  # the current pose's sprite
+    errors: dict[tuple, tuple | None]  # visible_errors of each exact paste, by paste position
 
 
 class RenderCompareCorrector:
@@ -188,12 +187,14 @@ class RenderCompareCorrector:
                 rough[sel] = self._rough(view, (part_id, color, yaw), cands[sel], frame)
         order = np.argsort(rough, kind="stable")[: cfg.finalists]
         deltas: dict[tuple, float] = {}  # poses that paste the same pixels score the same
+        errors: dict[tuple, tuple[np.ndarray, np.ndarray, float] | None] = {}
 
         def delta(pose: Pose) -> tuple[float, Placed]:
             placed = self.sprites.place(cam, (part_id, color, pose.yaw), pose)
             at = (id(placed.sprite), placed.top, placed.left, placed.depth_shift)
             if at not in deltas:
-                deltas[at] = _delta(placed, frame, cfg.depth_tol)
+                errors[at] = got = visible_errors(placed, frame, cfg.depth_tol)
+                deltas[at] = _delta(placed, got)
             return deltas[at], placed
 
         finals = []
@@ -202,7 +203,7 @@ class RenderCompareCorrector:
             finals.append((delta(pose)[0], pose))
         here, placed = delta(current)
         need = cfg.margin * cfg.margin_unit * max(placed.sprite.size, 1)
-        return Scored(cands, rough, order, finals, here, need, placed)
+        return Scored(cands, rough, order, finals, here, need, placed, errors)
 
     def decide(self, scored: Scored, shape: Assembly, part_id: str) -> Pose | None:
         """render-compare's rule on scored finalists: the best *valid* one if it beats the
@@ -411,9 +412,9 @@ def _paste(color: np.ndarray, depth: np.ndarray, placed: Placed, tol: float) -> 
     depth[img][vis] = (placed.sprite.depth[spr] + np.float32(placed.depth_shift))[vis]
 
 
-def _delta(placed: Placed, frame: Frame, tol: float) -> float:
-    """Exact dE of one pasted sprite (module docstring); pixels off the image cost BIG."""
-    got = visible_errors(placed, frame, tol)
+def _delta(placed: Placed, got: tuple[np.ndarray, np.ndarray, float] | None) -> float:
+    """Exact dE of one pasted sprite from its :func:`visible_errors` (module docstring);
+    pixels off the image cost BIG."""
     if got is None:
         return float(placed.sprite.size) * float(BIG)
     own, rest, off = got

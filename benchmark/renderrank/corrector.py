@@ -20,16 +20,16 @@ import numpy as np
 from benchmark.correctors.base import CorrectorEnv, StepView
 from benchmark.correctors.features import COMPARES
 from benchmark.correctors.render_compare import (
-    HARD_REASONS,
     Frame,
     RenderCompareConfig,
     RenderCompareCorrector,
+    visible_errors,
 )
 from legoeca.assembly import Assembly, Pose
 from legoeca.plugins import Option
 
-from .candidates import FROM_RC, FROM_SWEEP, Candidates, merge, sweep_rows
-from .features import HARD, LOOSE, VALID, feature_matrix, terms
+from .candidates import FROM_RC, FROM_SWEEP, Candidates, merge, sweep_rows, validity_classes
+from .features import feature_matrix, terms
 from .model import RankModel, load_model
 
 #: Records one part's candidates and features instead of deciding (the trainer's collector).
@@ -125,9 +125,10 @@ class RenderRankCorrector(RenderCompareCorrector):
             poses = [Pose.from_half(*(int(v) for v in rows[k])) for k in keep]
             groups.append((FROM_SWEEP, poses, rough[keep]))
         cands = merge(current, groups, part.yaw_classes)
+        known = scored.errors if scored is not None else {}  # render-compare's exact pass
         t = np.empty((len(cands.poses), 7))
         seen: dict[tuple, int] = {}
-        validity = np.empty(len(cands.poses), np.int64)
+        validity = validity_classes(shape, part_id, cands.poses)
         offsets = np.empty((len(cands.poses), 4))
         hx0, y0, hz0 = current.half
         for r, pose in enumerate(cands.poses):
@@ -135,11 +136,10 @@ class RenderRankCorrector(RenderCompareCorrector):
             at = (id(placed.sprite), placed.top, placed.left, placed.depth_shift)
             if at not in seen:
                 seen[at] = r
-                t[r] = terms(placed, frame, cfg.depth_tol, cfg.margin_unit)
+                got = known[at] if at in known else visible_errors(placed, frame, cfg.depth_tol)
+                t[r] = terms(placed, got, cfg.margin_unit)
             else:
                 t[r] = t[seen[at]]
-            reason = shape.check(part_id, pose)
-            validity[r] = VALID if reason is None else HARD if reason in HARD_REASONS else LOOSE
             hx, y, hz = pose.half
             offsets[r] = (
                 hx - hx0,

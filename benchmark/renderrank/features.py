@@ -15,14 +15,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from benchmark.correctors.render_compare import BIG, visible_errors
+from benchmark.correctors.render_compare import BIG
 from benchmark.correctors.sprites import Placed
 
-from .candidates import FROM_CURRENT, FROM_RC, FROM_SWEEP
-
-#: Validity classes on the predicted shape: a valid placement, loose (overlaps nothing but
-#: does not lock on), or hard (overlaps, outside the grid, below the ground).
-VALID, LOOSE, HARD = 0, 1, 2
+from .candidates import FROM_CURRENT, FROM_RC, FROM_SWEEP, VALID
 
 FEATURES = (
     "gain",  # (dE - dE of the current pose) / (sprite pixels x unit)
@@ -58,11 +54,10 @@ FEATURES = (
 )
 
 
-def terms(placed: Placed, frame, tol: float, unit: float) -> np.ndarray:
-    """(own, rest, visible, off, inliers, outliers, rest_bad) of one pasted sprite: own and
-    rest are squared-error sums over its visible pixels (render-compare's
-    ``visible_errors``), so own - rest + off * BIG is its dE."""
-    got = visible_errors(placed, frame, tol)
+def terms(placed: Placed, got, unit: float) -> np.ndarray:
+    """(own, rest, visible, off, inliers, outliers, rest_bad) of one pasted sprite from its
+    render-compare ``visible_errors`` ``got``: own and rest are squared-error sums over its
+    visible pixels, so own - rest + off * BIG is its dE."""
     if got is None:
         return np.array([0.0, 0.0, 0.0, float(placed.sprite.size), 0.0, 0.0, 0.0])
     own, rest, off = got

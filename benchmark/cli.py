@@ -16,6 +16,7 @@ import click
 
 from benchmark.config import DEFAULT_CPU_S, DEFAULT_MEMORY_GIB
 from benchmark.errors import BenchError
+from benchmark.step_choice import DEFAULT_RULE, RULES
 from benchmark.tracks import DEFAULT_TRACK
 from legoeca.clitools import (
     MANUALS,
@@ -37,6 +38,13 @@ PLUGIN_OPTIONS = click.option(
     multiple=True,
     metavar="KEY=VALUE",
     help="An option of the plug-in (repeatable; `legoeca-bench list` shows each one's).",
+)
+
+
+#: ``--step-pictures``: which steps the HTML report draws (benchmark.step_choice).
+STEP_PICTURES_HELP = (
+    "Steps the HTML report draws: browse (every step where a part was wrong, changed or "
+    "mis-claimed, and 1 in 10 of the rest, 192 px), all (every step, 256 px) or none."
 )
 
 
@@ -174,6 +182,13 @@ def list_cmd() -> None:
     help="How many figure-9-style step pictures to draw.",
 )
 @click.option(
+    "--step-pictures",
+    type=click.Choice(RULES),
+    default=DEFAULT_RULE,
+    show_default=True,
+    help=STEP_PICTURES_HELP,
+)
+@click.option(
     "--isolation",
     type=click.Choice(["sandbox", "in-process"]),
     default="sandbox",
@@ -220,6 +235,7 @@ def run(
     points_per_part: int,
     image_size: int,
     pictures: int,
+    step_pictures: str,
     isolation: str,
     memory_limit: float,
     cpu_limit: float,
@@ -270,9 +286,10 @@ def run(
     except TaskFailed as exc:
         click.echo(f"Error: {exc}", err=True)
         sys.exit(1)
-    click.echo(write_run(out, results, manuals, config, source, pictures))
-    page = report_runs([out], out / REPORT, lambda: manuals, workers, progress)
-    click.echo(f"wrote {page} (open it in a browser; the step pictures are in {out}/{STEPS})")
+    click.echo(write_run(out, results, manuals, config, source, pictures, step_pictures))
+    page = report_runs([out], out / REPORT, lambda: manuals, workers, progress, step_pictures)
+    where = "no step pictures" if step_pictures == "none" else f"step pictures in {out}/{STEPS}"
+    click.echo(f"wrote {page} (open it in a browser; {step_pictures}: {where})")
 
 
 @main.command()
@@ -369,10 +386,22 @@ def score(per_part: Path) -> None:
     help="Processes drawing missing step pictures.",
 )
 @click.option(
+    "--step-pictures",
+    type=click.Choice(RULES),
+    default=None,
+    help=STEP_PICTURES_HELP + "  [default: keep what is drawn, else the run's rule]",
+)
+@click.option(
     "--progress/--no-progress", default=True, show_default=True, help="Show a progress bar."
 )
 @user_errors
-def report(runs: tuple[Path, ...], out: Path | None, workers: int, progress: bool) -> None:
+def report(
+    runs: tuple[Path, ...],
+    out: Path | None,
+    workers: int,
+    step_pictures: str | None,
+    progress: bool,
+) -> None:
     """Write the HTML report of run folder RUN, or of several runs side by side."""
     from benchmark.html_report import report_runs
     from benchmark.runfolder import REPORT
@@ -381,4 +410,5 @@ def report(runs: tuple[Path, ...], out: Path | None, workers: int, progress: boo
         if len(runs) > 1:
             raise BenchError("give --out FILE.html to compare several runs")
         out = runs[0] / REPORT
-    click.echo(f"wrote {report_runs(list(runs), out, workers=workers, progress=progress)}")
+    page = report_runs(list(runs), out, workers=workers, progress=progress, rule=step_pictures)
+    click.echo(f"wrote {page}")

@@ -4,7 +4,8 @@ One static page, built only from each run folder's own files (read and checked b
 :mod:`benchmark.runfolder`: results.json, per_part.csv, per_manual.csv, and the step
 thumbnails of :mod:`benchmark.steps`): Table 1, the confusion matrix, the sortable per-manual
 table and every step, browsable and filtered, with each part's status before and after
-correction marked on the pictures. CSS and JavaScript are inline, the thumbnails are files
+correction marked on the pictures where the run's rule drew them (:mod:`benchmark.step_choice`;
+a step not drawn says so). CSS and JavaScript are inline, the thumbnails are files
 beside the page loaded lazily, and nothing is fetched from a network, so the page opens
 offline. Several runs are compared side by side only when they ran on the same manuals with
 the same seed and the same track (:func:`benchmark.runfolder.check_comparable`).
@@ -26,6 +27,7 @@ from benchmark.errors import BenchError
 from benchmark.metrics import STATUSES, confusion
 from benchmark.report import STATUS_LABELS, TABLE_COLUMNS
 from benchmark.runfolder import STEPS, Run, load_runs, run_manuals, setting
+from benchmark.step_choice import rule_note
 from benchmark.steps import KINDS, ensure_step_pictures
 from legoeca import atomic
 
@@ -38,9 +40,11 @@ def with_pictures(
     manuals_of: Callable[[], list] | None = None,
     workers: int = 1,
     progress: bool = True,
+    rule: str | None = None,
 ) -> Run:
-    """The run with its step pictures, drawn first if they are missing or stale (from
-    ``manuals_of()``, default: the manuals rebuilt from results.json)."""
+    """The run with its step pictures, drawn first if they are missing, stale or drawn by
+    another ``rule`` than asked (from ``manuals_of()``, default: the manuals rebuilt from
+    results.json; :func:`benchmark.steps.ensure_step_pictures`)."""
     run.index = ensure_step_pictures(
         run.folder,
         run.per_part,
@@ -48,6 +52,7 @@ def with_pictures(
         run.config,
         workers,
         progress,
+        rule,
     )
     return run
 
@@ -58,12 +63,14 @@ def report_runs(
     manuals_of: Callable[[], list] | None = None,
     workers: int = 1,
     progress: bool = True,
+    rule: str | None = None,
 ) -> Path:
     """Read the run folders, refuse runs that cannot be compared (before drawing anything),
-    draw what pictures are missing and write the page at ``out``."""
+    draw what pictures are missing (by ``rule``, see :func:`with_pictures`) and write the
+    page at ``out``."""
     runs = load_runs(folders)
     for run in runs:
-        with_pictures(run, manuals_of, workers, progress)
+        with_pictures(run, manuals_of, workers, progress, rule)
     out = Path(out)
     atomic.write_text(out, build_page(runs, out), mkdir=True)
     return out
@@ -176,7 +183,9 @@ def manual_table(runs: list[Run]) -> str:
 
 def steps_data(runs: list[Run], out_dir: Path) -> dict:
     """What the step browser draws from: per step its parts and, per run, the statuses before
-    and after correction, the corrector's claim, validity and the boxes on each picture."""
+    and after correction, the corrector's claim, validity, whether the run drew the step's
+    pictures (``pic``) and the boxes on each picture; ``from``: the first run that drew the
+    step (its manual image and noisy copy are shown), ``None`` when none did."""
     from legoeca.colors import LDRAW_COLORS
 
     frames = [
@@ -190,6 +199,8 @@ def steps_data(runs: list[Run], out_dir: Path) -> dict:
     steps = []
     for m, k in order:
         base = groups[0][(m, k)]
+        drew = [_boxes(r, m, k) for r in runs]
+        first = next((j for j, b in enumerate(drew) if b is not None), None)
         entry = {
             "m": str(m),
             "k": int(k),
@@ -197,10 +208,11 @@ def steps_data(runs: list[Run], out_dir: Path) -> dict:
                 [int(p), str(pid), LDRAW_COLORS.get(int(c), ("?", "#888888"))[1]]
                 for p, pid, c in zip(base["part"], base["part_id"], base["color"], strict=True)
             ],
-            "box": _boxes(runs[0], m, k, "manual"),
+            "from": first,
+            "box": None if first is None else drew[first]["manual"],
             "runs": [],
         }
-        for run, g in zip(runs, groups, strict=True):
+        for g, found in zip(groups, drew, strict=True):
             rows = g[(m, k)]
             entry["runs"].append(
                 {
@@ -208,15 +220,24 @@ def steps_data(runs: list[Run], out_dir: Path) -> dict:
                     "cor": "".join(_CODES[s] for s in rows["cor_status"]),
                     "pred": "".join(_CODES[s] for s in rows["pred_status"]),
                     "valid": "".join(str(int(v)) for v in rows.get("cor_valid", [1] * len(rows))),
-                    "asmBox": _boxes(run, m, k, "asm"),
-                    "corBox": _boxes(run, m, k, "cor"),
+                    "pic": found is not None,
+                    "asmBox": None if found is None else found["asm"],
+                    "corBox": None if found is None else found["cor"],
                 }
             )
         steps.append(entry)
     return {
-        "runs": [{"label": r.label, "dir": _href(r.folder / STEPS, out_dir)} for r in runs],
+        "runs": [
+            {
+                "label": r.label,
+                "dir": _href(r.folder / STEPS, out_dir),
+                "rule": r.index["rule"],
+                "note": rule_note(r.index["rule"]),
+            }
+            for r in runs
+        ],
         "files": KINDS,
-        "thumb": runs[0].index["thumb"],
+        "thumb": max([int(r.index["thumb"]) for r in runs] + [1]),
         "perPage": STEPS_PER_PAGE,
         "steps": steps,
     }
@@ -226,14 +247,18 @@ def _manual_key(m: str) -> tuple:
     return (0, int(m), "") if str(m).isdigit() else (1, 0, str(m))
 
 
-def _boxes(run: Run, manual: str, step: int, kind: str) -> list:
+def _boxes(run: Run, manual: str, step: int) -> dict | None:
+    """The boxes of one step's pictures in ``run`` by kind; ``None``: its rule did not draw
+    the step. A step the index does not know is a stale folder (BenchError)."""
+    if run.index["rule"] == "none":
+        return None
     per_manual = run.index["boxes"].get(str(manual))
     if per_manual is None or step >= len(per_manual):
         raise BenchError(
             f"{run.folder / STEPS}: no pictures of manual {manual} step {step} "
             "(delete the folder to draw it again)"
         )
-    return per_manual[step][kind]
+    return per_manual[step]
 
 
 def _href(path: Path, out_dir: Path) -> str:
@@ -253,6 +278,7 @@ def _summary(runs: list[Run]) -> str:
         f"corrector view {cfg.get('corrector_view')}",
         f"assembler {cfg.get('assembler')}",
         f"images {cfg.get('image_size')} px",
+        "step pictures " + ", ".join(sorted({str(r.index.get("rule")) for r in runs})),
         f"git {commit}",
     ]
     text = " · ".join(html.escape(str(i)) for i in items)

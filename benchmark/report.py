@@ -327,11 +327,13 @@ def write_run(
     config: Any,
     source: ManualSource,
     pictures: int,
+    step_pictures: str | None = None,
 ) -> str:
     """Write results.json, per_part.csv, per_manual.csv, confusion.png and ``pictures`` step
     pictures into the run folder ``out`` (``results``: the run's ManualResults, in the order
-    of ``manuals``; ``config``: its BenchConfig); return the text to print (the Table 1 table
-    and where things went)."""
+    of ``manuals``; ``config``: its BenchConfig; ``step_pictures``: the report's rule, kept as
+    ``config.step_pictures``, :mod:`benchmark.step_choice`); return the text to print (the
+    Table 1 table and where things went)."""
     from benchmark.metrics import METRICS_VERSION, confusion, invalid_corrected_share
     from benchmark.runner import run_metrics
 
@@ -350,6 +352,8 @@ def write_run(
         "cd_averaging": "mean over manuals",
         "assembler_row": "assembler-alone setwise chain (nobody corrects)",
     }
+    if step_pictures is not None:
+        cfg["step_pictures"] = step_pictures
     write_results_json(
         out / RESULTS,
         metrics,

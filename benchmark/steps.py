@@ -1,9 +1,10 @@
 """Every step of a benchmark run as small pictures, for the HTML report (docs/guide/benchmark.md,
 "Report").
 
-Per step four thumbnails go into ``RUN/steps/MANUAL/``: the manual image, the noisy copy the
+Per drawn step four thumbnails go into ``RUN/steps/MANUAL/``: the manual image, the noisy copy the
 assembler saw, the assembler's result (the corrected history plus its poses) and the corrected
-result; ``RUN/steps/steps.json`` holds where each of the step's parts is on each picture.
+result; ``RUN/steps/steps.json`` holds where each of the step's parts is on each picture, and
+the rule (:mod:`benchmark.step_choice`) that chose the drawn steps.
 Everything is rebuilt after the run, in the harness, from per_part.csv, the manuals and the
 run's config: the manual image is drawn as the run drew it, and the noisy copy is drawn from the
 same stream (:func:`legoeca.seeds.bench_noise_rng`), so it is the very image the assembler got.
@@ -24,6 +25,7 @@ import pandas as pd
 
 from benchmark.runfolder import PER_PART, STEPS
 from benchmark.setwise import manual_noises
+from benchmark.step_choice import OLD_RULE, THUMBS, chosen_steps
 from legoeca import atomic
 from legoeca.assembly import Placement, Pose
 from legoeca.manual import Manual
@@ -31,8 +33,7 @@ from legoeca.noise import NoiseConfig
 from legoeca.shards.writer import sha256_file
 
 INDEX = "steps.json"
-THUMB = 256  # side of a thumbnail, pixels (at most the run's image size)
-INDEX_VERSION = 1
+INDEX_VERSION = 2  # 2: the rule and ``None`` boxes for steps not drawn; 1 drew every step
 #: each picture of a step: its file suffix (renders are flat colour: PNG; noise: JPEG)
 KINDS: dict[str, str] = {"manual": "png", "noisy": "jpg", "asm": "png", "cor": "png"}
 JPEG_QUALITY = 60  # noise does not compress: 60 keeps it visible at about 15 kB
@@ -116,9 +117,9 @@ def _scaled_boxes(masks: np.ndarray, first: int, n: int) -> list[list[int] | Non
     return out
 
 
-def thumb_size(image_size: int) -> int:
-    """The side of a run's thumbnails."""
-    return min(THUMB, int(image_size))
+def thumb_size(image_size: int, rule: str = OLD_RULE) -> int:
+    """The side of a run's thumbnails under ``rule``."""
+    return min(THUMBS[rule], int(image_size))
 
 
 def _thumbnail(image: np.ndarray, side: int):
@@ -145,12 +146,18 @@ def step_file(manual: str, step: int, kind: str) -> str:
 
 
 def step_frames(
-    manual: Manual, rows: pd.DataFrame, config: dict, renderer, noise: NoiseConfig
+    manual: Manual,
+    rows: pd.DataFrame,
+    config: dict,
+    renderer,
+    noise: NoiseConfig,
+    only: Iterable[int] | None = None,
 ) -> Iterator[tuple[dict[str, np.ndarray], dict[str, list]]]:
-    """Per step of one manual: the full-size manual image, noisy copy, assembler's and
-    corrected renders, and the boxes of the step's parts on the manual, assembler and
-    corrected pictures (``rows``: the manual's per_part.csv rows; ``config``: results.json's;
-    ``noise``: the manual's, ``benchmark.setwise.manual_noises`` over the run's manuals).
+    """Per step of one manual (of the steps ``only``, default all, in order): the full-size
+    manual image, noisy copy, assembler's and corrected renders, and the boxes of the step's
+    parts on the manual, assembler and corrected pictures (``rows``: the manual's per_part.csv
+    rows; ``config``: results.json's; ``noise``: the manual's,
+    ``benchmark.setwise.manual_noises`` over the run's manuals).
 
     The renderer is sized like the run's images. Renders use ``reuse=True``, as the run does:
     a scene drawn twice (the assembler's shape equal to the truth, identity's corrected shape
@@ -165,7 +172,10 @@ def step_frames(
     manual = with_image_size(manual, int(config["image_size"]))
     style = track_of(config).drawing()  # the manual image as the run drew it
     cam = manual.camera
+    keep = None if only is None else set(only)
     for k, step in enumerate(manual.steps):
+        if keep is not None and k not in keep:
+            continue
         scene = step_scene(manual, rows, k)
         truth = renderer.render(scene_items(scene.truth), cam, depth=False, reuse=True, style=style)
         rng = bench_noise_rng(int(config["seed"]), manual.seed, k)
@@ -188,25 +198,39 @@ def step_frames(
 
 
 def manual_step_pictures(
-    manual: Manual, rows: pd.DataFrame, config: dict, renderer, folder: Path, noise: NoiseConfig
-) -> list[dict[str, list]]:
-    """Write the thumbnails of every step of one manual into ``folder`` (``RUN/steps``) and
-    return, per step, the boxes of its parts (:func:`step_frames`)."""
+    manual: Manual,
+    rows: pd.DataFrame,
+    config: dict,
+    renderer,
+    folder: Path,
+    noise: NoiseConfig,
+    plan: dict | None = None,
+) -> list[dict[str, list] | None]:
+    """Write the thumbnails of the chosen steps of one manual into ``folder`` (``RUN/steps``)
+    and return, per step, the boxes of its parts (:func:`step_frames`; ``None``: not drawn).
+    ``plan``: ``{"side": thumbnail side, "steps": {manual: steps}}``, default every step."""
     from benchmark.sources import manual_id
 
     mid = manual_id(manual)
-    side = thumb_size(config["image_size"])
-    (folder / mid).mkdir(parents=True, exist_ok=True)
-    out = []
-    for k, (images, found) in enumerate(step_frames(manual, rows, config, renderer, noise)):
+    side = thumb_size(config["image_size"]) if plan is None else int(plan["side"])
+    ks = list(range(len(manual.steps))) if plan is None else list(plan["steps"].get(mid, []))
+    out: list[dict[str, list] | None] = [None] * len(manual.steps)
+    if ks:
+        (folder / mid).mkdir(parents=True, exist_ok=True)
+    frames = step_frames(manual, rows, config, renderer, noise, ks)
+    for k, (images, found) in zip(ks, frames, strict=True):
         for kind, image in images.items():
             _save(_thumbnail(image, side), folder / step_file(mid, k, kind))
-        out.append(found)
+        out[k] = found
     return out
 
 
 def _chunk_task(
-    manuals: list[tuple[Manual, NoiseConfig]], df: pd.DataFrame, config: dict, folder: Path
+    manuals: list[tuple[Manual, NoiseConfig]],
+    df: pd.DataFrame,
+    config: dict,
+    folder: Path,
+    plan: dict,
 ) -> dict[str, list]:
     """Draw the step pictures of some (manual, noise) pairs in one process (one renderer)."""
     from benchmark.sources import manual_id
@@ -216,7 +240,7 @@ def _chunk_task(
     with Renderer(size, size) as renderer:
         return {
             manual_id(m): manual_step_pictures(
-                m, df[df["manual"] == manual_id(m)], config, renderer, folder, noise
+                m, df[df["manual"] == manual_id(m)], config, renderer, folder, noise, plan
             )
             for m, noise in manuals
         }
@@ -229,11 +253,19 @@ def read_index(run: Path) -> dict | None:
         index = json.loads(path.read_text())
     except (OSError, ValueError):
         return None
-    if index.get("version") != INDEX_VERSION:
+    if index.get("version") not in (1, INDEX_VERSION):
         return None
     if index.get("per_part_sha256") != sha256_file(Path(run) / PER_PART):
         return None
+    index.setdefault("rule", OLD_RULE)  # version 1 drew every step
     return index
+
+
+def none_index(run: Path) -> dict:
+    """The index of a run drawn with rule ``none``: no pictures, no ``RUN/steps`` (a folder
+    left by an earlier drawing is removed, as it would be stale)."""
+    shutil.rmtree(Path(run) / STEPS, ignore_errors=True)
+    return {"version": INDEX_VERSION, "rule": "none", "thumb": 0, "files": KINDS, "boxes": {}}
 
 
 def write_step_pictures(
@@ -243,9 +275,11 @@ def write_step_pictures(
     config: dict,
     workers: int = 1,
     progress: bool = True,
+    rule: str = OLD_RULE,
 ) -> dict:
-    """Draw every step's thumbnails into ``RUN/steps`` (replacing what was there) and write
-    ``steps.json`` last; return the index. ``workers`` local processes share the manuals.
+    """Draw the thumbnails of the steps ``rule`` chooses (:mod:`benchmark.step_choice`) into
+    ``RUN/steps`` (replacing what was there) and write ``steps.json`` last; return the index.
+    ``workers`` local processes share the manuals; rule ``none`` draws no folder at all.
 
     The folder is built as ``steps.tmp`` and renamed, so an interrupted drawing leaves the
     previous pictures or none, never a mix.
@@ -255,6 +289,8 @@ def write_step_pictures(
     from benchmark.sources import manual_id
 
     run = Path(run)
+    if rule == "none":
+        return none_index(run)
     final = run / STEPS
     tmp = atomic.temp_path(final)
     shutil.rmtree(tmp, ignore_errors=True)
@@ -263,10 +299,12 @@ def write_step_pictures(
     # each manual's noise as the run drew it: over all of the run's manuals (``manuals``)
     noises = manual_noises(str(config["noise"]), int(config["seed"]), [m.seed for m in manuals])
     todo = [(m, n) for m, n in zip(manuals, noises, strict=True) if manual_id(m) in wanted]
+    side = thumb_size(config["image_size"], rule)
+    plan = {"side": side, "steps": chosen_steps(df, rule, int(config["seed"]))}
     found: dict[str, list] = {}
     bar = tqdm(total=len(todo), unit="manual", desc="step pictures", disable=not progress)
     try:
-        for part in _run_chunks(todo, df, config, tmp, workers):
+        for part in _run_chunks(todo, df, config, tmp, workers, plan):
             found.update(part)
             bar.update(len(part))
     finally:
@@ -275,7 +313,8 @@ def write_step_pictures(
         "version": INDEX_VERSION,
         "per_part_sha256": sha256_file(run / PER_PART),
         "image_size": int(config["image_size"]),
-        "thumb": thumb_size(config["image_size"]),
+        "rule": rule,
+        "thumb": side,
         "files": KINDS,
         "boxes": {m: found[m] for m in sorted(found)},
     }
@@ -291,20 +330,23 @@ def _run_chunks(
     config: dict,
     folder: Path,
     workers: int,
+    plan: dict,
 ) -> Iterator[dict[str, list]]:
     """The boxes of each manual, a chunk at a time, drawn here or on ``workers`` processes."""
     if workers <= 1 or len(manuals) <= 1:
         for m in manuals:
-            yield _chunk_task([m], df, config, folder)
+            yield _chunk_task([m], df, config, folder, plan)
         return
     from legoeca.executors import ExecutorConfig, open_executor
 
     size = max(1, -(-len(manuals) // (4 * workers)))
     chunks = [manuals[i : i + size] for i in range(0, len(manuals), size)]
     with open_executor(ExecutorConfig(workers=workers)) as pool:
-        tasks = [
-            (c, df[df["manual"].isin([str(m.seed) for m, _ in c])], config, folder) for c in chunks
-        ]
+        tasks = []
+        for c in chunks:
+            ids = [str(m.seed) for m, _ in c]
+            part = {"side": plan["side"], "steps": {i: plan["steps"].get(i, []) for i in ids}}
+            tasks.append((c, df[df["manual"].isin(ids)], config, folder, part))
         names = [f"step pictures of manuals {c[0][0].seed}..{c[-1][0].seed}" for c in chunks]
         for _, part in pool.map_unordered(_chunk_task, tasks, names):
             yield part
@@ -317,10 +359,18 @@ def ensure_step_pictures(
     config: dict,
     workers: int = 1,
     progress: bool = True,
+    rule: str | None = None,
 ) -> dict:
-    """The run's step index, drawing the pictures first when they are missing or were drawn
-    from another per_part.csv (``manuals_of`` is called only then)."""
+    """The run's step index, drawing the pictures first when they are missing, were drawn
+    from another per_part.csv or by another rule than ``rule`` (``manuals_of`` is called only
+    then). ``rule`` None: keep what is drawn, else draw by the run's recorded rule
+    (results.json ``config.step_pictures``), else by the default."""
+    from benchmark.step_choice import DEFAULT_RULE
+
     index = read_index(run)
-    if index is not None:
+    if index is not None and rule in (None, index["rule"]):
         return index
-    return write_step_pictures(run, df, manuals_of(), config, workers, progress)
+    rule = rule or str(config.get("step_pictures") or DEFAULT_RULE)
+    if rule == "none":
+        return none_index(run)
+    return write_step_pictures(run, df, manuals_of(), config, workers, progress, rule)

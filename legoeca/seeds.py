@@ -47,6 +47,7 @@ class BenchPurpose(IntEnum):
     NOISE = 1  # the assembler's noisy copy of the step image (both chains see it)
     CORRECTOR = 2  # the seed a corrector is given for the step (``StepView.seed``)
     SIGMA = 3  # the one noise sigma of a manual under ``per=manual`` (no step: [S, seed, 3])
+    PICTURE = 4  # whether the report samples the step's pictures (harness only, after the run)
 
 
 def manual_seed(master_seed: int, index: int) -> int:
@@ -137,6 +138,14 @@ def corrector_seed(run_seed: int, manual_seed: int, step: int) -> int:
     from it needs the run seed."""
     seq = bench_step_seed(run_seed, manual_seed, step, BenchPurpose.CORRECTOR)
     return int(seq.generate_state(1)[0])
+
+
+def picture_sampled(run_seed: int, manual_seed: int, step: int, one_in: int) -> bool:
+    """Whether the report's step pictures sample step ``step`` of a manual: 1 in ``one_in``
+    steps, by the first uint32 of [S, seed, k, PICTURE] modulo ``one_in``; nothing of the run
+    draws from this stream (docs/guide/benchmark.md, "Report")."""
+    seq = bench_step_seed(run_seed, manual_seed, step, BenchPurpose.PICTURE)
+    return int(seq.generate_state(1)[0]) % one_in == 0
 
 
 def cd_sampling_seed(run_seed: int) -> int:

@@ -45,8 +45,9 @@ RUN = [
 ]
 
 
-def bench(out, corrector: str, seed: int = 1) -> None:
-    r = CliRunner().invoke(main, ["run", corrector, "--out", str(out), "--seed", str(seed), *RUN])
+def bench(out, corrector: str, seed: int = 1, *extra: str) -> None:
+    args = ["run", corrector, "--out", str(out), "--seed", str(seed), *RUN, *extra]
+    r = CliRunner().invoke(main, args)
     assert r.exit_code == 0, r.output
     assert f"wrote {out / REPORT}" in r.output
 
@@ -54,8 +55,8 @@ def bench(out, corrector: str, seed: int = 1) -> None:
 @pytest.fixture(scope="module")
 def runs(tmp_path_factory):
     root = tmp_path_factory.mktemp("report")
-    bench(root / "identity", "identity")
-    bench(root / "random", "random")
+    bench(root / "identity", "identity", 1, "--step-pictures", "all")  # every step drawn
+    bench(root / "random", "random", 1, "--step-pictures", "all")
     return root
 
 

@@ -47,11 +47,17 @@
     c.appendChild(el("h3", {}, "manual " + s.m + ", step " + s.k + " (" + s.parts.length +
       " parts)"));
     var pics = el("div", {"class": "pics"});
-    pics.appendChild(picture(src(0, s, "manual"), "manual image", s.box,
-      s.parts.map(function () { return "truth"; })));
-    pics.appendChild(picture(src(0, s, "noisy"), "what the assembler saw (noisy)"));
+    if (s.from !== null) {
+      pics.appendChild(picture(src(s.from, s, "manual"), "manual image", s.box,
+        s.parts.map(function () { return "truth"; })));
+      pics.appendChild(picture(src(s.from, s, "noisy"), "what the assembler saw (noisy)"));
+    }
     s.runs.forEach(function (r, j) {
       var who = D.runs.length > 1 ? D.runs[j].label + ": " : "";
+      if (!r.pic) {
+        pics.appendChild(el("p", {"class": "nopic"}, who + D.runs[j].note));
+        return;
+      }
       var bad = 0, fixed = 0, broken = 0;
       var asmCls = [], corCls = [];
       for (var i = 0; i < r.asm.length; i++) {

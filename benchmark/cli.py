@@ -44,7 +44,7 @@ PLUGIN_OPTIONS = click.option(
 #: ``--step-pictures``: which steps the HTML report draws (benchmark.step_choice).
 STEP_PICTURES_HELP = (
     "Steps the HTML report draws: browse (every step where a part was wrong, changed or "
-    "mis-claimed, and 1 in 10 of the rest, 192 px), all (every step, 256 px) or none."
+    "mis-claimed, and 1 in 10 of the rest, 128 px), all (every step, 256 px) or none."
 )
 
 

@@ -20,8 +20,11 @@ RULES = ("browse", "all", "none")
 DEFAULT_RULE = "browse"
 SAMPLE_ONE_IN = 10  # browse: 1 in 10 of the steps where nothing went wrong
 #: the side of a thumbnail in pixels, per rule (at most the run's image size): browse draws
-#: fewer, smaller pictures (192 px: 22 kB a step against 34 kB at 256 px, at 512 px images)
-THUMBS = {"browse": 192, "all": 256, "none": 0}
+#: fewer, smaller pictures (docs/guide/benchmark.md, "Report")
+THUMBS = {"browse": 128, "all": 256, "none": 0}
+#: how a rule's thumbnails are encoded: JPEG quality of the noisy copy, and whether renders
+#: are palette PNGs (lossless, as renders have under 256 colours); ``all`` is as before
+_ENCODING = {"browse": (40, True), "all": (60, False), "none": (60, False)}
 #: a step index from before the rules (steps.json version 1) drew every step
 OLD_RULE = "all"
 
@@ -61,6 +64,12 @@ def chosen_steps(df: pd.DataFrame, rule: str, run_seed: int) -> dict[str, list[i
         if drawn(m, k):
             out[m].append(k)
     return out
+
+
+def encoding(rule: str) -> dict:
+    """The encoding of ``rule``'s thumbnails: ``{"quality": JPEG quality, "palette": bool}``."""
+    quality, palette = _ENCODING[rule]
+    return {"quality": quality, "palette": palette}
 
 
 def rule_note(rule: str) -> str:

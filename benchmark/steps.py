@@ -25,7 +25,7 @@ import pandas as pd
 
 from benchmark.runfolder import PER_PART, STEPS
 from benchmark.setwise import manual_noises
-from benchmark.step_choice import OLD_RULE, THUMBS, chosen_steps
+from benchmark.step_choice import OLD_RULE, THUMBS, chosen_steps, encoding
 from legoeca import atomic
 from legoeca.assembly import Placement, Pose
 from legoeca.manual import Manual
@@ -131,12 +131,31 @@ def _thumbnail(image: np.ndarray, side: int):
     return pil if pil.width == side else pil.resize((side, side), Image.Resampling.NEAREST)
 
 
-def _save(image, path: Path) -> None:
-    """Write one thumbnail (PNG or JPEG by suffix) through a temporary name."""
+def _palette(image):
+    """The same pixels as a palette image when they have at most 256 colours (lossless: flat
+    renders have about 100; 40 % fewer PNG bytes), else the image itself."""
+    from PIL import Image
+
+    rgb = np.asarray(image, np.uint32).reshape(-1, 3)
+    keys, index = np.unique(rgb[:, 0] << 16 | rgb[:, 1] << 8 | rgb[:, 2], return_inverse=True)
+    if len(keys) > 256:
+        return image
+    out = Image.fromarray(index.reshape(image.height, image.width).astype(np.uint8), "P")
+    colours = np.stack([keys >> 16, keys >> 8 & 255, keys & 255], axis=1).astype(np.uint8)
+    out.putpalette(colours.ravel().tolist())
+    return out
+
+
+def _save(image, path: Path, plan: dict | None = None) -> None:
+    """Write one thumbnail (PNG or JPEG by suffix) through a temporary name, encoded as
+    ``plan`` says (:func:`benchmark.step_choice.encoding`; default: rule ``all``'s)."""
+    quality = JPEG_QUALITY if plan is None else int(plan["quality"])
     with atomic.writing(path) as tmp:
         if path.suffix == ".jpg":
-            image.save(tmp, "JPEG", quality=JPEG_QUALITY)
+            image.save(tmp, "JPEG", quality=quality)
         else:
+            if plan is not None and plan["palette"]:
+                image = _palette(image)
             image.save(tmp, "PNG")  # zlib level 6: optimize=True saves 10 % for 4x the time
 
 
@@ -220,7 +239,7 @@ def manual_step_pictures(
     frames = step_frames(manual, rows, config, renderer, noise, ks)
     for k, (images, found) in zip(ks, frames, strict=True):
         for kind, image in images.items():
-            _save(_thumbnail(image, side), folder / step_file(mid, k, kind))
+            _save(_thumbnail(image, side), folder / step_file(mid, k, kind), plan)
         out[k] = found
     return out
 
@@ -300,7 +319,7 @@ def write_step_pictures(
     noises = manual_noises(str(config["noise"]), int(config["seed"]), [m.seed for m in manuals])
     todo = [(m, n) for m, n in zip(manuals, noises, strict=True) if manual_id(m) in wanted]
     side = thumb_size(config["image_size"], rule)
-    plan = {"side": side, "steps": chosen_steps(df, rule, int(config["seed"]))}
+    plan = {**encoding(rule), "side": side, "steps": chosen_steps(df, rule, int(config["seed"]))}
     found: dict[str, list] = {}
     bar = tqdm(total=len(todo), unit="manual", desc="step pictures", disable=not progress)
     try:
@@ -314,6 +333,7 @@ def write_step_pictures(
         "per_part_sha256": sha256_file(run / PER_PART),
         "image_size": int(config["image_size"]),
         "rule": rule,
+        "encoding": encoding(rule),
         "thumb": side,
         "files": KINDS,
         "boxes": {m: found[m] for m in sorted(found)},
@@ -345,7 +365,7 @@ def _run_chunks(
         tasks = []
         for c in chunks:
             ids = [str(m.seed) for m, _ in c]
-            part = {"side": plan["side"], "steps": {i: plan["steps"].get(i, []) for i in ids}}
+            part = {**plan, "steps": {i: plan["steps"].get(i, []) for i in ids}}
             tasks.append((c, df[df["manual"].isin(ids)], config, folder, part))
         names = [f"step pictures of manuals {c[0][0].seed}..{c[-1][0].seed}" for c in chunks]
         for _, part in pool.map_unordered(_chunk_task, tasks, names):

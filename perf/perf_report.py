@@ -3,7 +3,8 @@ docs/notes/2026-12-bench-speed.md,
 "The report").
 
 For a run folder (``--run RUN``; default: a fresh 2-manual identity run in a temporary folder)
-it draws the step pictures again into a copy of the run, timing them (CPU seconds per step),
+it draws the step pictures again (by ``--step-pictures``, default the benchmark's: browse) into
+a copy of the run, timing them (CPU seconds per step),
 writes the page, and loads it in headless Chromium (``benchmark.browser``): page bytes, the
 pictures' bytes and count, the time to the load event and to every picture of the first screen,
 the console's errors, and the time to apply the "with a fix" filter. No result depends on it.
@@ -22,6 +23,7 @@ from pathlib import Path
 from benchmark.browser import find_chromium, load_page
 from benchmark.html_report import report_runs
 from benchmark.runfolder import REPORT, STEPS, load_run, run_manuals
+from benchmark.step_choice import DEFAULT_RULE, RULES
 from benchmark.steps import write_step_pictures
 
 # tick "with a fix" and time the redraw (the change handler runs within the click)
@@ -65,6 +67,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--run", type=Path, default=None, help="a run folder (default: a tiny run)")
     ap.add_argument("--workers", type=int, default=1, help="processes drawing the pictures")
+    ap.add_argument("--step-pictures", choices=RULES, default=DEFAULT_RULE, help="which steps")
     args = ap.parse_args()
     with tempfile.TemporaryDirectory(prefix="perf-report-") as tmp:
         src = args.run or tiny_run(Path(tmp))
@@ -74,16 +77,21 @@ def main() -> None:
         manuals = run_manuals(loaded.config)
         steps = loaded.per_part.groupby(["manual", "step"]).ngroups
         c0, w0 = time.process_time(), time.perf_counter()
-        write_step_pictures(run, loaded.per_part, manuals, loaded.config, args.workers, False)
+        write_step_pictures(
+            run, loaded.per_part, manuals, loaded.config, args.workers, False, args.step_pictures
+        )
         cpu, wall = time.process_time() - c0, time.perf_counter() - w0
-        pictures = [p for p in (run / STEPS).rglob("*") if p.is_file()]
+        pictures = (
+            [p for p in (run / STEPS).rglob("*") if p.is_file()] if (run / STEPS).exists() else []
+        )
         t0 = time.perf_counter()
         page = report_runs([run], run / REPORT, progress=False)
         build = time.perf_counter() - t0
         print(f"{len(manuals)} manuals, {steps} steps")
         mib = sum(p.stat().st_size for p in pictures) / 2**20
         print(
-            f"pictures: {len(pictures)} files, {mib:.1f} MiB, {wall:.1f} s wall"
+            f"pictures ({args.step_pictures}): {len(pictures)} files, {mib:.1f} MiB, "
+            f"{wall:.1f} s wall"
             + (f", {cpu / steps:.3f} CPU s per step (this process)" if args.workers == 1 else "")
         )
         print(f"page: {page.stat().st_size / 1024:.0f} KiB, built in {build:.2f} s")

@@ -1,17 +1,21 @@
 """`--step-pictures`: the browse rule draws every step where something went wrong or changed
 and a seed-derived sample of the rest, deterministically; `none` draws no folder and the
-report still builds; `all` draws every step, the same bytes as browse where both draw; an
-old run folder (steps.json version 1, no recorded rule) still reports as it was drawn."""
+report still builds; `all` draws every step as before, and browse's palette renders hold the
+same pixels; an old run folder (steps.json version 1, no recorded rule) still reports as it
+was drawn."""
 
 from __future__ import annotations
 
+import io
 import json
 import re
 import shutil
 
+import numpy as np
 import pandas as pd
 import pytest
 from click.testing import CliRunner
+from PIL import Image
 
 from benchmark.browser import find_chromium, load_page
 from benchmark.cli import main
@@ -142,18 +146,27 @@ def test_browse_report_in_headless_chromium(browse_run):
     assert load.dom.count('class="nopic"') == len(data["steps"]) - drawn
 
 
-def test_all_draws_every_step_with_the_same_bytes(browse_run, tmp_path):
+def pixels(data: bytes) -> np.ndarray:
+    return np.asarray(Image.open(io.BytesIO(data)).convert("RGB"))
+
+
+def test_all_draws_every_step_and_browse_renders_are_lossless(browse_run, tmp_path):
     copy = tmp_path / "run"
     shutil.copytree(browse_run, copy)
     browse = drawn_files(copy)
     report(copy, "--step-pictures", "all")
     index = json.loads((copy / STEPS / INDEX).read_text())
-    assert index["rule"] == "all"
+    assert index["rule"] == "all" and index["encoding"] == {"quality": 60, "palette": False}
     data = page_data(copy)
     assert all(s["runs"][0]["pic"] for s in data["steps"])
     every = drawn_files(copy)
     assert len(every) == 4 * len(data["steps"])
-    assert all(every[name] == b for name, b in browse.items())  # the same pictures (64 px)
+    for name, b in browse.items():  # both at 64 px: browse's palette PNGs hold the same pixels
+        if name.endswith(".png"):
+            assert Image.open(io.BytesIO(b)).mode == "P"
+            assert np.array_equal(pixels(b), pixels(every[name])), name
+        else:  # the noisy copy: the same picture at a lower JPEG quality
+            assert pixels(b).shape == pixels(every[name]).shape
     # asked again without a rule: what is drawn is kept
     report(copy)
     assert json.loads((copy / STEPS / INDEX).read_text()) == index

@@ -93,7 +93,7 @@ class RenderRankCorrector(RenderCompareCorrector):
             return None
         if len(cands.poses) < 2:
             return None
-        score = self.model.booster.predict(x)
+        score = self.model.booster.predict(x, num_threads=1)  # one part: threads only spin
         top = 1 + int(np.argmax(score[1:]))
         if score[top] - score[0] > self.margin:
             return cands.poses[top]

@@ -95,12 +95,17 @@ def view_record(view: StepView, decisions: list, manual) -> dict:
     }
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+def view_args(parser: argparse.ArgumentParser) -> None:
+    """The options that say which step views are recorded (shared with perf_render_rank)."""
     parser.add_argument("--manuals", type=int, default=2)
     parser.add_argument("--seed", type=int, default=100, help="seed of the generated manuals")
     parser.add_argument("--max-steps", type=int, default=None, help="cut manuals to this length")
     parser.add_argument("--image-size", type=int, default=512)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    view_args(parser)
     parser.add_argument("--view", default="clean", choices=("clean", "noisy"))
     parser.add_argument("--rounds", type=int, default=1, help="interleaved timing rounds")
     parser.add_argument("--against", default=None, help="checkout of the code to compare with")

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import argparse
 
-from perf_render_compare import record, time_once
+from perf_render_compare import record, time_once, view_args
 
 from benchmark.config import BenchConfig
 from benchmark.correctors.base import CorrectorEnv
@@ -26,10 +26,7 @@ from legoeca.tools import open_tools
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--manuals", type=int, default=2)
-    parser.add_argument("--seed", type=int, default=100, help="seed of the generated manuals")
-    parser.add_argument("--max-steps", type=int, default=None, help="cut manuals to this length")
-    parser.add_argument("--image-size", type=int, default=512)
+    view_args(parser)
     parser.add_argument("--rounds", type=int, default=1, help="interleaved timing rounds")
     parser.add_argument("--model", default=None, help="model file (default: the shipped one)")
     args = parser.parse_args()

@@ -63,6 +63,19 @@ class FailingAssembler(RandomAssembler):
 
 
 ASSEMBLER = f"{RandomAssembler.__module__}:RandomAssembler"
+#: tiny()'s content on the command line (with --manuals 3 --seed 11 it makes `reference`)
+TINY_FLAGS = [
+    "--assembler",
+    ASSEMBLER,
+    "--noise",
+    "gaussian:copies=2-3",
+    "--image-size",
+    "64",
+    "--steps",
+    "3-4",
+    "--part-crop",
+    "32",
+]
 
 
 def tiny(**kw) -> GenerateConfig:
@@ -200,17 +213,10 @@ def test_killed_run_resumes_to_the_same_bytes(reference, tmp_path):
         "--out",
         str(d),
         "--no-progress",
-        "--assembler",
-        ASSEMBLER,
-        "--noise",
-        "gaussian:copies=2-3",
-        "--image-size",
-        "64",
-        "--steps",
-        "3-4",
+        *TINY_FLAGS,
     ]
     proc = subprocess.Popen(
-        args + ["--part-crop", "32"],
+        args,
         env=env,
         start_new_session=True,
         stdout=subprocess.PIPE,

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 from click.testing import CliRunner
-from test_generate import ASSEMBLER, digests, same_card_date, tiny
+from test_generate import TINY_FLAGS, digests, same_card_date, tiny
 
 from legoeca.cli import main
 from legoeca.errors import UserError
@@ -64,16 +64,7 @@ def cli_args(out: Path, *extra: str) -> list[str]:
         "--out",
         str(out),
         "--no-progress",
-        "--assembler",
-        ASSEMBLER,
-        "--noise",
-        "gaussian:copies=2-3",
-        "--image-size",
-        "64",
-        "--steps",
-        "3-4",
-        "--part-crop",
-        "32",
+        *TINY_FLAGS,
         *extra,
     ]
 

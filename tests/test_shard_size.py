@@ -8,7 +8,7 @@ import json
 
 import pytest
 from click.testing import CliRunner
-from test_generate import ASSEMBLER, digests, reference, same_card_date, tiny
+from test_generate import TINY_FLAGS, digests, reference, same_card_date, tiny
 
 from legoeca.cli import main
 from legoeca.errors import UserError
@@ -18,24 +18,7 @@ from legoeca.generate import recorded_shard_size, run_generate
 __all__ = ["reference"]  # the module-scoped fixture, shared with test_generate
 
 # tiny() on the command line: 3 manuals of seed 11, as `reference` makes them
-TINY = [
-    "generate",
-    "--manuals",
-    "3",
-    "--seed",
-    "11",
-    "--assembler",
-    ASSEMBLER,
-    "--noise",
-    "gaussian:copies=2-3",
-    "--image-size",
-    "64",
-    "--part-crop",
-    "32",
-    "--steps",
-    "3-4",
-    "--no-progress",
-]
+TINY = ["generate", "--manuals", "3", "--seed", "11", *TINY_FLAGS, "--no-progress"]
 
 
 def generate(out, *args: str):

@@ -24,14 +24,13 @@ from dataclasses import dataclass
 import numpy as np
 
 from benchmark.correctors.base import StepView, ViewPart
-from benchmark.setwise import manual_noises
+from benchmark.setwise import manual_noises, noisy_steps
 from benchmark.sources import with_image_size
 from benchmark.tracks import DEFAULT_TRACK, get_track
 from legoeca.assembly import Assembly, Placement, Pose
 from legoeca.camera import Camera
 from legoeca.manual import Manual
-from legoeca.noise import NoiseConfig, apply_noise
-from legoeca.seeds import bench_noise_rng
+from legoeca.noise import NoiseConfig
 from legoeca.step import assemble, listed_parts
 from legoeca.tools import Tools
 
@@ -126,16 +125,11 @@ def wrong_history(
     """The benchmark's chain on one manual (``noise`` is the manual's own, as
     :func:`chain_noises` gives it): the assembler on the history so far,
     then ``correct`` (default: keep the assembler's poses, the ``identity`` chain)."""
-    from legoeca.scene import step_images
-
     manual = with_image_size(manual, image_size)
-    catalog, camera = tools.catalog, manual.camera
-    images = step_images(manual, tools.renderer, catalog, get_track(track).drawing())
-    history = Assembly(catalog)
-    for k, step in enumerate(manual.steps):
+    camera = manual.camera
+    history = Assembly(tools.catalog)
+    for k, step, clean, noisy in noisy_steps(manual, tools, noise, run_seed, track):
         truth = tuple(step.parts)
-        clean = next(images)
-        noisy, _ = apply_noise(clean, bench_noise_rng(run_seed, manual.seed, k), noise)
         poses = assemble(tools, noisy, history, listed_parts(list(truth)), camera)
         view = make_view(manual.seed, k, clean, camera, history, truth, poses)
         yield ReplayStep(manual.seed, k, "wrong", view, truth)

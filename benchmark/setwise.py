@@ -32,9 +32,11 @@ gets it only through the documented oracle channel (``correct_with_truth``).
 from __future__ import annotations
 
 import time
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from typing import Any
+
+import numpy as np
 
 from benchmark.answers import check_answer
 from benchmark.chains import ALONE, CHAINS, CORRECTED, SHOWN, Chain
@@ -89,30 +91,41 @@ def manual_noises(noise: str, run_seed: int, manual_seeds: Sequence[int]) -> lis
     return [fixed[s] for s in manual_seeds]
 
 
+def noisy_steps(
+    manual: Manual, tools: Tools, noise: NoiseConfig, run_seed: int, track: str
+) -> Iterator[tuple[int, Any, np.ndarray, np.ndarray]]:
+    """(k, step, clean image, the assembler's noisy copy) of each step of ``manual`` (at its
+    image size): drawn one at a time in ``track``'s style, the noise from the benchmark's stream
+    of ``run_seed`` (docs/reference/protocol.md, "Noise"). The chain of a run and the replayed
+    chains of :mod:`benchmark.replay` both walk it."""
+    from legoeca.scene import step_images
+
+    images = step_images(manual, tools.renderer, tools.catalog, get_track(track).drawing())
+    for k, step in enumerate(manual.steps):
+        clean = next(images)
+        noisy, _ = apply_noise(clean, bench_noise_rng(run_seed, manual.seed, k), noise)
+        yield k, step, clean, noisy
+
+
 def run_manual(
     manual: Manual, config: BenchConfig, tools: Tools, corrector: Any, noise: NoiseConfig
 ) -> ManualResult:
     """Walk one manual's steps through every chain; return its rows and Chamfer distances.
     ``noise`` is the manual's own (:func:`manual_noises`: under ``per=manual``
     its sigma is fixed for every step)."""
-    from legoeca.scene import step_images
-
     t0, c0 = time.perf_counter(), time.process_time()
     manual = with_image_size(manual, config.image_size)
     catalog, camera = tools.catalog, manual.camera
     hidden_id = opaque_manual_id()  # what the corrector calls this manual
     # one image at a time: when the corrected shape is the truth, the assembler's shape before
     # is the frame just drawn, and the renderer answers it without drawing (`reuse`)
-    style = get_track(config.track).drawing()  # the manual's drawing style on this track
-    clean_images = step_images(manual, tools.renderer, catalog, style)
+    steps = noisy_steps(manual, tools, noise, config.seed, config.track)
     history = {c.history: Assembly(catalog) for c in CHAINS}  # one shape per history
     corrected_history, alone_history = history[CORRECTED.history], history[ALONE.history]
     rows: list[dict] = []
-    for k, step in enumerate(manual.steps):
+    for k, step, clean, noisy in steps:
         truth = step.parts
         parts = listed_parts(truth)
-        clean = next(clean_images)
-        noisy, _ = apply_noise(clean, bench_noise_rng(config.seed, manual.seed, k), noise)
         # the assembler, on the corrected history (shown) and on its own (alone)
         shown = Prediction(
             tools,

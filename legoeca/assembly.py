@@ -304,16 +304,30 @@ class Assembly:
             ok[at] &= self._valid_at(part, int(yaw), rows[at, :3], free_s, free_a)
         return ok
 
+    def blocked_many(self, part_id: str, rows: np.ndarray) -> np.ndarray:
+        """Rows (N, 4) `check` refuses first: below the ground, outside the grid, overlapping."""
+        rows = np.asarray(rows, np.int64).reshape(-1, 4)
+        out = rows[:, 1] < 0
+        for yaw in np.unique(rows[:, 3]):
+            at = np.flatnonzero(rows[:, 3] == yaw)
+            vox = self.catalog[part_id].voxels_at(int(yaw)).astype(np.int64)
+            out[at] |= ~self._fits(vox, rows[at, :3])
+        return out
+
+    def _fits(self, vox: np.ndarray, t: np.ndarray) -> np.ndarray:
+        """Whether voxels `vox` moved by each translation of t (M, 3) stay in the grid, free."""
+        cells = vox[None] + (GRID_ORIGIN + t * (1, 2, 1))[:, None]
+        ok = ((cells >= 0) & (cells < GRID_SHAPE[0])).all((1, 2))
+        c = np.clip(cells, 0, GRID_SHAPE[0] - 1)
+        return ok & ~self.grid[c[..., 0], c[..., 1], c[..., 2]].any(1)
+
     def _valid_at(
         self, part: Part, yaw: int, t: np.ndarray, free_s: np.ndarray, free_a: np.ndarray
     ) -> np.ndarray:
         """`check_many` for translations t (M, 3) (half studs, plates, half studs) at one yaw;
         `free_s`, `free_a` are the free points' `_point_keys`."""
         vox = part.voxels_at(yaw).astype(np.int64)
-        cells = vox[None] + (GRID_ORIGIN + t * (1, 2, 1))[:, None]
-        ok = ((cells >= 0) & (cells < GRID_SHAPE[0])).all((1, 2))
-        c = np.clip(cells, 0, GRID_SHAPE[0] - 1)
-        ok &= ~self.grid[c[..., 0], c[..., 1], c[..., 2]].any(1)
+        ok = self._fits(vox, t)
         anti, stud = part.antistuds_at(yaw).astype(np.int64), part.studs_at(yaw).astype(np.int64)
         # a free stud at the part's height under its bottom layer must meet an anti-stud: the
         # stud at (x, z) relative to the pose pokes into the bottom layer's cells x-1..x, z-1..z

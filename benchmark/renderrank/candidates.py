@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from legoeca.assembly import GRID_ORIGIN, GRID_SHAPE, Assembly, Pose
+from legoeca.assembly import Assembly, Pose
 
 #: A candidate's validity class on the predicted shape: it fits and locks; it is refused for a
 #: reason a move may still end on (loose: floating, unlocked studs); refused outright.
@@ -88,20 +88,11 @@ def merge(
 
 def validity_classes(shape: Assembly, part_id: str, poses: list[Pose]) -> np.ndarray:
     """VALID / LOOSE / HARD of each pose, exactly as ``shape.check``'s reason classes them,
-    for all poses at once: valid by ``Assembly.check_many``; hard when the part lies below
-    the ground, leaves the grid or overlaps the shape, the reasons ``check`` tests first
-    (render-compare's ``HARD_REASONS``); loose otherwise."""
+    for all poses at once: valid by ``Assembly.check_many``; hard by ``Assembly.blocked_many``
+    (below the ground, outside the grid, overlapping: render-compare's ``HARD_REASONS``);
+    loose otherwise."""
     rows = np.array([(*p.half, p.yaw) for p in poses], np.int64).reshape(-1, 4)
     out = np.full(len(rows), LOOSE, np.int64)
     out[shape.check_many(part_id, rows)] = VALID
-    part = shape.catalog[part_id]
-    hard = rows[:, 1] < 0
-    for yaw in np.unique(rows[:, 3]):
-        at = np.flatnonzero(rows[:, 3] == yaw)
-        vox = part.voxels_at(int(yaw)).astype(np.int64)
-        cells = vox[None] + (GRID_ORIGIN + rows[at, :3] * (1, 2, 1))[:, None]
-        inside = ((cells >= 0) & (cells < GRID_SHAPE[0])).all((1, 2))
-        c = np.clip(cells, 0, GRID_SHAPE[0] - 1)
-        hard[at] |= ~inside | shape.grid[c[..., 0], c[..., 1], c[..., 2]].any(1)
-    out[hard] = HARD
+    out[shape.blocked_many(part_id, rows)] = HARD
     return out

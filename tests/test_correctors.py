@@ -14,7 +14,7 @@ from test_protocol import TINY, run
 from benchmark import registry
 from benchmark.correctors.base import CorrectorEnv, StepView, ViewPart
 from benchmark.correctors.random_ import RandomCorrector
-from benchmark.correctors.render_compare import RenderCompareCorrector
+from benchmark.correctors.render_compare import BIG, Frame, RenderCompareCorrector
 from benchmark.errors import BenchError
 from benchmark.registry import build_corrector
 from benchmark.sources import generated_manuals
@@ -137,6 +137,52 @@ def pinned_views(renderer, catalog, style: Style = PLAIN) -> list[tuple[StepView
         view = StepView(rec["manual"], rec["step"], image, cam, shape, parts, rec["seed"])
         out.append((view, [(s, _pose(p)) for s, p in rec["decisions"]]))
     return out
+
+
+def test_the_cheap_pass_is_its_definition_row_by_row_in_any_order():
+    """``_rough`` of each candidate is the sampled sum of (own - rest) error, BIG off the
+    image, times the sample step, computed alone; and a row's score does not depend on the
+    rows scored with it (the pass groups, splits and chunks rows as it likes)."""
+    catalog = default_catalog()
+    with Renderer(512, 512) as renderer:
+        view = pinned_views(renderer, catalog)[0][0]
+        corrector = RenderCompareCorrector(CorrectorEnv(renderer, catalog, 512))
+        before = renderer.render(scene_items(view.shape.placements, catalog), view.camera)
+        frame = Frame(
+            view.manual_image.astype(np.float32),
+            before.color.astype(np.float32),
+            before.depth.astype(np.float32),
+        )
+        part = view.parts[0]
+        key = (part.part_id, part.color, 1)
+        rng = np.random.default_rng(4)
+        plane = rng.integers(-70, 70, (3000, 3)) * (1, 0, 1)
+        height = (0, 1, 0) * rng.integers(0, 40, (3000, 1))
+        rows = np.column_stack([plane + height, np.ones(3000, np.int64)])
+        rows = np.concatenate([rows, rows[:50]])  # repeats land on the same offset
+        for samples in (None, 24):
+            got = corrector._rough(view, key, rows, frame, samples)
+            sprite = corrector.sprites.get(view.camera, key)
+            step = max(1, sprite.size // (samples or corrector.config.sample_points))
+            ys, xs = (v[::step] for v in sprite.pixels)
+            px, _ = corrector.sprites.project(rows[:, :3] * np.array([10.0, 8.0, 10.0]))
+            h, w = frame.error.shape
+            cut = 0
+            for r in range(0, len(rows), 97):
+                rr = ys + int(np.rint(px[r, 1] - sprite.origin[1]))
+                cc = xs + int(np.rint(px[r, 0] - sprite.origin[0]))
+                inside = (rr >= 0) & (rr < h) & (cc >= 0) & (cc < w)
+                cut += not inside.all()
+                rr, cc = rr[inside], cc[inside]
+                own = ((frame.manual[rr, cc] - sprite.color[ys, xs][inside]) ** 2).sum(-1)
+                want = (own - frame.error[rr, cc]).sum() + (~inside).sum() * float(BIG)
+                assert got[r] == pytest.approx(want * step, rel=1e-5, abs=1e-3)
+            assert 0 < cut < len(range(0, len(rows), 97))  # both kinds of rows were checked
+            order = rng.permutation(len(rows))
+            again = corrector._rough(view, key, rows[order], frame, samples)
+            assert np.array_equal(again, got[order])
+            head = corrector._rough(view, key, rows[:700], frame, samples)
+            assert np.array_equal(head, got[:700])
 
 
 def test_render_compare_decisions_are_pinned():

@@ -20,10 +20,11 @@ from benchmark.renderrank.candidates import (
     VALID,
     canonical_key,
     merge,
+    sweep_rows,
     validity_classes,
 )
 from benchmark.renderrank.collect import collect_split, labels
-from benchmark.renderrank.corrector import RenderRankCorrector
+from benchmark.renderrank.corrector import RenderRankCorrector, smallest
 from benchmark.renderrank.features import FEATURES
 from benchmark.renderrank.model import SHIPPED, load_model
 from benchmark.renderrank.train import fit
@@ -106,6 +107,38 @@ def test_validity_classes_are_what_each_check_says_on_real_shapes():
         for p in step.parts:
             shape.add(Placement(p.part_id, p.pose, p.color), check=False)
     assert seen == {VALID, LOOSE, HARD}
+
+
+def test_the_sweep_is_every_extent_position_at_every_free_stud_height_and_yaw():
+    """sweep_rows against its definition, written as loops, on the shapes of a real manual."""
+    catalog = default_catalog()
+    shape = Assembly(catalog)
+    assert sweep_rows(shape, [0, 1], 8).shape == (0, 4)
+    for step in generated_manuals(1, 22)[0].steps[:6]:
+        for p in step.parts:
+            shape.add(Placement(p.part_id, p.pose, p.color), check=False)
+        halves = [q.pose.half for q in shape.placements]
+        xs = [h[0] for h in halves]
+        zs = [h[2] for h in halves]
+        levels = sorted({int(s[1]) for s in shape.free_studs()} | {0})
+        want = [
+            (x, y, z, yaw)
+            for y in levels
+            for yaw in (0, 2, 3)
+            for x in range(max(min(xs) - 5, -64), min(max(xs) + 5, 64) + 1)
+            for z in range(max(min(zs) - 5, -64), min(max(zs) + 5, 64) + 1)
+        ]
+        assert [tuple(r) for r in sweep_rows(shape, [0, 2, 3], 5).tolist()] == want
+
+
+@pytest.mark.parametrize("k", [1, 5, 24, 200])
+def test_the_k_smallest_are_a_stable_sorts_first_k_ties_included(k):
+    rng = np.random.default_rng(k)
+    for _ in range(20):
+        values = rng.integers(0, 12, 150).astype(np.float32)  # many ties, some at the cut
+        values[rng.integers(0, 150, 5)] = np.inf
+        want = np.argsort(values, kind="stable")[:k]
+        assert smallest(values, k).tolist() == want.tolist()
 
 
 def test_merging_keeps_every_planted_pose_once_per_symmetry_class():

@@ -258,9 +258,7 @@ class RenderCompareCorrector:
         samples: int | None = None,
     ) -> np.ndarray:
         """Cheap dE of many candidates of one yaw: a pixel subsample (``samples`` pixels,
-        default ``sample_points``), occlusion ignored.
-
-        Candidates that land on the same pixel offset are scored once."""
+        default ``sample_points``), occlusion ignored; one score per distinct pixel offset."""
         sprite = self.sprites.get(view.camera, key)
         if not sprite.size:
             return np.zeros(len(rows), np.float32)
@@ -281,17 +279,18 @@ class RenderCompareCorrector:
             & (lefts + xs.max() < w)
         )
         sums = np.empty(len(offsets), np.float32)
-        for lo in range(0, len(offsets), CHUNK):
-            part = np.s_[lo : lo + CHUNK]
-            t, lf, wh = tops[part], lefts[part], whole[part]
-            if wh.all():
-                sums[part] = frame.gains((t * w + lf)[:, None] + (ys * w + xs)[None, :], colors)
-                continue
-            rr = t[:, None] + ys[None, :]
-            cc = lf[:, None] + xs[None, :]
-            inside = (rr >= 0) & (rr < h) & (cc >= 0) & (cc < w)
-            gain = frame.gains(np.clip(rr, 0, h - 1) * w + np.clip(cc, 0, w - 1), colors, False)
-            sums[part] = np.where(inside, gain, BIG).sum(axis=1)
+        chunk = CHUNK * max(1, self.config.sample_points // len(ys))  # small samples: more rows
+        for cut, idx in ((False, np.flatnonzero(whole)), (True, np.flatnonzero(~whole))):
+            for lo in range(0, len(idx), chunk):
+                at = idx[lo : lo + chunk]
+                t, lf = tops[at], lefts[at]
+                if not cut:
+                    sums[at] = frame.gains((t * w + lf)[:, None] + (ys * w + xs)[None, :], colors)
+                    continue
+                rr, cc = t[:, None] + ys[None, :], lf[:, None] + xs[None, :]
+                inside = (rr >= 0) & (rr < h) & (cc >= 0) & (cc < w)
+                flat = np.clip(rr, 0, h - 1) * w + np.clip(cc, 0, w - 1)
+                sums[at] = np.where(inside, frame.gains(flat, colors, False), BIG).sum(axis=1)
         return (sums * step)[back.ravel()]
 
 

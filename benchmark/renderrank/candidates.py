@@ -38,22 +38,21 @@ def sweep_rows(shape: Assembly, yaws: list[int], margin: int) -> np.ndarray:
     half studs) at every free-stud height and on the ground; empty on an empty shape."""
     if not len(shape):
         return np.zeros((0, 4), np.int64)
-    halves = np.array([p.pose.half for p in shape.placements], np.int64)
-    lo = halves[:, [0, 2]].min(axis=0) - margin
-    hi = halves[:, [0, 2]].max(axis=0) + margin
-    lo, hi = np.maximum(lo, -64), np.minimum(hi, 64)
-    levels = sorted({int(v) for v in shape.free_studs()[:, 1]} | {0})
+    halves = np.rint(2 * np.array([(p.pose.x, p.pose.z) for p in shape.placements]))
+    lo = np.maximum(halves.min(axis=0).astype(np.int64) - margin, -64)
+    hi = np.minimum(halves.max(axis=0).astype(np.int64) + margin, 64)
+    levels = np.union1d(shape.free_points()[0][:, 1], [0])
     gx, gz = (
         g.ravel()
         for g in np.meshgrid(
             np.arange(lo[0], hi[0] + 1), np.arange(lo[1], hi[1] + 1), indexing="ij"
         )
     )
-    n = gx.size
-    rows = [
-        np.column_stack([gx, np.full(n, y), gz, np.full(n, yaw)]) for y in levels for yaw in yaws
-    ]
-    return np.concatenate(rows).astype(np.int64)
+    rows = np.empty((len(levels), len(yaws), gx.size, 4), np.int64)
+    rows[..., 0], rows[..., 2] = gx, gz
+    rows[..., 1] = levels[:, None, None]
+    rows[..., 3] = np.asarray(yaws)[None, :, None]
+    return rows.reshape(-1, 4)
 
 
 def canonical_key(pose: Pose, yaw_classes: tuple[int, ...]) -> tuple[int, int, int, int]:
@@ -92,7 +91,7 @@ def validity_classes(shape: Assembly, part_id: str, poses: list[Pose]) -> np.nda
     (below the ground, outside the grid, overlapping: render-compare's ``HARD_REASONS``);
     loose otherwise."""
     rows = np.array([(*p.half, p.yaw) for p in poses], np.int64).reshape(-1, 4)
-    out = np.full(len(rows), LOOSE, np.int64)
-    out[shape.check_many(part_id, rows)] = VALID
-    out[shape.blocked_many(part_id, rows)] = HARD
+    out = np.full(len(rows), HARD, np.int64)
+    free = np.flatnonzero(~shape.blocked_many(part_id, rows))  # a refused pose is not valid
+    out[free] = np.where(shape.check_many(part_id, rows[free]), VALID, LOOSE)
     return out

@@ -121,7 +121,7 @@ class RenderRankCorrector(RenderCompareCorrector):
                 sel = np.flatnonzero(rows[:, 3] == yaw)
                 key = (part_id, color, yaw)
                 rough[sel] = self._rough(view, key, rows[sel], frame, rk.sweep_samples)
-            keep = np.argsort(rough, kind="stable")[: rk.sweep_keep]
+            keep = smallest(rough, rk.sweep_keep)
             poses = [Pose.from_half(*(int(v) for v in rows[k])) for k in keep]
             groups.append((FROM_SWEEP, poses, rough[keep]))
         cands = merge(current, groups, part.yaw_classes)
@@ -168,6 +168,17 @@ class RenderRankCorrector(RenderCompareCorrector):
             cfg.margin_unit,
         )  # fmt: skip
         return cands, x
+
+
+def smallest(values: np.ndarray, k: int) -> np.ndarray:
+    """``np.argsort(values, kind="stable")[:k]`` without sorting all of ``values``: the k
+    smallest by a partition, ties at the cut taken in index order, then sorted stably."""
+    if len(values) <= k:
+        return np.argsort(values, kind="stable")
+    kth = np.partition(values, k - 1)[k - 1]
+    below = np.flatnonzero(values < kth)
+    pick = np.concatenate([below, np.flatnonzero(values == kth)[: k - len(below)]])
+    return pick[np.argsort(values[pick], kind="stable")]
 
 
 def render_rank_corrector(env: CorrectorEnv) -> RenderRankCorrector:

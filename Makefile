@@ -39,12 +39,17 @@ lint: install
 	$(VENV)/bin/ruff check legoeca benchmark tests perf
 	$(VENV)/bin/ruff format --check legoeca benchmark tests perf
 
+# The suite in TEST_WORKERS processes, each taking whole test files (module fixtures stay one
+# per file); TEST_WORKERS=0 runs it in this one process.
+TEST_WORKERS ?= 2
+PYTEST := $(VENV)/bin/pytest -n $(TEST_WORKERS) --dist loadfile
+
 test: install lint
-	$(VENV)/bin/pytest
+	$(PYTEST)
 
 # the suite less its tests marked slow (pyproject.toml's markers), for a quick check while editing
 test-quick: install
-	$(VENV)/bin/pytest -m "not slow"
+	$(PYTEST) -m "not slow"
 
 # The main job end to end on a small default: a dataset, its statistics, a benchmark run.
 DEMO_MANUALS ?= 8

@@ -180,15 +180,16 @@ class SandboxedCorrector:
 
     # -- lifetime ------------------------------------------------------------------------------
 
-    def close(self) -> None:
-        """Ask the child to close its corrector and exit; kill it if it does not; tidy up."""
+    def close(self, grace_s: float = 10.0) -> None:
+        """Ask the child to close its corrector and exit; kill it if it has not within
+        ``grace_s`` (0: at once, for a child that is not listening); tidy up."""
         proc, conn, self._proc, self._conn = self._proc, self._conn, None, None
         if conn is not None:
             with contextlib.suppress(OSError, ValueError):
                 conn.send_bytes(pickle.dumps(("close",)))
         if proc is not None:
             try:
-                proc.wait(timeout=10)
+                proc.wait(timeout=grace_s)
             except subprocess.TimeoutExpired:
                 _kill(proc)
             _kill(proc)  # the process group: nothing the corrector started outlives it
@@ -231,7 +232,7 @@ class SandboxedCorrector:
         except (EOFError, OSError):
             raise self._failure(doing) from None
         if data is None:
-            self.close()
+            self.close(grace_s=0)  # still busy with the request: it would not read "close"
             raise BenchError(
                 f"corrector {self.spec!r} gave no answer within {timeout:g} s {doing}; stopped it"
             )

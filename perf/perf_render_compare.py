@@ -101,21 +101,26 @@ def view_args(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seed", type=int, default=100, help="seed of the generated manuals")
     parser.add_argument("--max-steps", type=int, default=None, help="cut manuals to this length")
     parser.add_argument("--image-size", type=int, default=512)
+    parser.add_argument("--rounds", type=int, default=1, help="interleaved timing rounds")
+
+
+def view_manuals(args: argparse.Namespace) -> tuple[ManualConfig, list]:
+    """The manual config and the generated manuals :func:`view_args` names."""
+    mcfg = ManualConfig()
+    if args.max_steps is not None:
+        mcfg = ManualConfig(min_steps=min(mcfg.min_steps, args.max_steps), max_steps=args.max_steps)
+    return mcfg, generated_manuals(args.manuals, args.seed, mcfg)
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     view_args(parser)
     parser.add_argument("--view", default="clean", choices=("clean", "noisy"))
-    parser.add_argument("--rounds", type=int, default=1, help="interleaved timing rounds")
     parser.add_argument("--against", default=None, help="checkout of the code to compare with")
     parser.add_argument("--profile", action="store_true")
     parser.add_argument("--capture", default=None, help="write the clean views and decisions here")
     args = parser.parse_args()
-    mcfg = ManualConfig()
-    if args.max_steps is not None:
-        mcfg = ManualConfig(min_steps=min(mcfg.min_steps, args.max_steps), max_steps=args.max_steps)
-    manuals = generated_manuals(args.manuals, args.seed, mcfg)
+    mcfg, manuals = view_manuals(args)
     config = BenchConfig(
         corrector="render-compare", image_size=args.image_size, corrector_view=args.view
     )

@@ -12,28 +12,22 @@ from __future__ import annotations
 
 import argparse
 
-from perf_render_compare import record, time_once, view_args
+from perf_render_compare import record, time_once, view_args, view_manuals
 
 from benchmark.config import BenchConfig
 from benchmark.correctors.base import CorrectorEnv
 from benchmark.correctors.render_compare import RenderCompareCorrector
 from benchmark.renderrank.corrector import RenderRankCorrector
 from benchmark.renderrank.model import load_model
-from benchmark.sources import generated_manuals
-from legoeca.manual import ManualConfig
 from legoeca.tools import open_tools
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     view_args(parser)
-    parser.add_argument("--rounds", type=int, default=1, help="interleaved timing rounds")
     parser.add_argument("--model", default=None, help="model file (default: the shipped one)")
     args = parser.parse_args()
-    mcfg = ManualConfig()
-    if args.max_steps is not None:
-        mcfg = ManualConfig(min_steps=min(mcfg.min_steps, args.max_steps), max_steps=args.max_steps)
-    manuals = generated_manuals(args.manuals, args.seed, mcfg)
+    manuals = view_manuals(args)[1]
     config = BenchConfig(corrector="render-compare", image_size=args.image_size)
     model = load_model(args.model)
     with open_tools(config.image_size) as tools:

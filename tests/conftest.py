@@ -24,6 +24,22 @@ def _tree_digest(folder: Path) -> str:
     return h.hexdigest()
 
 
+def _generate_quietly(out: Path, **config) -> Path:
+    from legoeca.genconfig import GenerateConfig
+    from legoeca.generate import run_generate
+
+    run_generate(GenerateConfig(**config), out, progress=False, log=lambda _: None)
+    return out
+
+
+@pytest.fixture(scope="session")
+def generate_quietly():
+    """``generate_quietly(out, **config)``: generate ``GenerateConfig(**config)`` into ``out``
+    with no output and give ``out`` (a module's own tiny dataset, where the shared ones below
+    do not fit)."""
+    return _generate_quietly
+
+
 @contextlib.contextmanager
 def _shared_run(tmp_path_factory, name: str, **kw):
     """Generate `test_generate.tiny(**kw)` into a fresh folder; give (folder, summary), then
@@ -53,6 +69,16 @@ def tiny_dataset_4x2(tmp_path_factory):
     statistics. Read-only; copy it to change it."""
     with _shared_run(tmp_path_factory, "tiny-4x2", manuals=4, shard_size=2) as (out, _):
         yield out
+
+
+def pytest_sessionstart(session):
+    """Choose the GL backend once, here, as the CLIs do in their parent process: every process
+    a test starts (workers, sealed correctors, CLI runs) inherits PYOPENGL_PLATFORM instead of
+    probing both backends itself (about 2 s each). Tests of the probing set their own."""
+    from legoeca.render.backend import select_backend
+
+    with contextlib.suppress(RuntimeError):  # no backend: the render tests say so themselves
+        select_backend()
 
 
 def _skip_reason(report) -> str:

@@ -44,13 +44,12 @@ TINY = ManualConfig(min_steps=3, max_steps=4)
 
 
 @pytest.fixture(scope="module")
-def tiny_data(tmp_path_factory):
+def tiny_data(tmp_path_factory, generate_quietly):
     """4 manuals of 3 steps at 128 px: 2 train, 2 val (master seed 3)."""
-    from legoeca.generate import GenerateConfig, run_generate
     from legoeca.noise import NoiseConfig
 
-    out = tmp_path_factory.mktemp("rank") / "data"
-    config = GenerateConfig(
+    return generate_quietly(
+        tmp_path_factory.mktemp("rank") / "data",
         manuals=4,
         seed=3,
         shard_size=2,
@@ -59,8 +58,6 @@ def tiny_data(tmp_path_factory):
         noise=NoiseConfig.parse("gaussian:sigma=0/250,per=manual,copies=1"),
         manual=ManualConfig(image_size=SIZE, min_steps=3, max_steps=3, mean_steps=3),
     )
-    run_generate(config, out, progress=False, log=lambda _: None)
-    return out
 
 
 @pytest.fixture(scope="module")

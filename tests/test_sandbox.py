@@ -247,7 +247,8 @@ def test_crashes_and_hangs_are_bench_errors():
     t0 = time.perf_counter()
     with pytest.raises(BenchError, match="no answer within 1 s"):
         sleeper.correct(dataclasses.replace(views[0], **slow))
-    assert time.perf_counter() - t0 < 20
+    # killed at once: a child busy past its timeout never reads "close", so no 10 s grace
+    assert time.perf_counter() - t0 < 8
     with pytest.raises(BenchError, match="closed"):
         sleeper.correct(views[0])
     for c in (crash0, crash1, crash2, sleeper):

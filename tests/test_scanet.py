@@ -94,14 +94,12 @@ def one_thread():
 
 
 @pytest.fixture(scope="module")
-def tiny_data(tmp_path_factory):
+def tiny_data(tmp_path_factory, generate_quietly):
     """2 manuals of 2 steps at 64 px, one in train and one in val (master seed 0)."""
-    from legoeca.genconfig import GenerateConfig
-    from legoeca.generate import run_generate
     from legoeca.manual import ManualConfig
 
-    out = tmp_path_factory.mktemp("scanet") / "data"
-    config = GenerateConfig(
+    return generate_quietly(
+        tmp_path_factory.mktemp("scanet") / "data",
         manuals=2,
         seed=0,
         shard_size=2,
@@ -109,8 +107,6 @@ def tiny_data(tmp_path_factory):
         part_crop=32,
         manual=ManualConfig(image_size=64, min_steps=2, max_steps=2, mean_steps=2),
     )
-    run_generate(config, out, progress=False, log=lambda _: None)
-    return out
 
 
 @pytest.fixture(scope="module")

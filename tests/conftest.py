@@ -24,20 +24,24 @@ def _tree_digest(folder: Path) -> str:
     return h.hexdigest()
 
 
-def _generate_quietly(out: Path, **config) -> Path:
+def _halves_dataset(out: Path, *, steps: int, image_size: int, **config) -> Path:
     from legoeca.genconfig import GenerateConfig
     from legoeca.generate import run_generate
+    from legoeca.manual import ManualConfig
 
-    run_generate(GenerateConfig(**config), out, progress=False, log=lambda _: None)
+    manual = ManualConfig(image_size=image_size, min_steps=steps, max_steps=steps, mean_steps=steps)
+    config = GenerateConfig(shard_size=2, splits=(0.5, 0.5, 0.0), manual=manual, **config)
+    run_generate(config, out, progress=False, log=lambda _: None)
     return out
 
 
 @pytest.fixture(scope="session")
-def generate_quietly():
-    """``generate_quietly(out, **config)``: generate ``GenerateConfig(**config)`` into ``out``
-    with no output and give ``out`` (a module's own tiny dataset, where the shared ones below
-    do not fit)."""
-    return _generate_quietly
+def halves_dataset():
+    """``halves_dataset(out, steps=, image_size=, **config)``: generate into ``out``, with no
+    output, manuals of exactly ``steps`` steps, half in train and half in val, two a shard,
+    and the rest of ``GenerateConfig`` from ``config``; give ``out`` (a module's own tiny
+    dataset, where the shared ones below do not fit)."""
+    return _halves_dataset
 
 
 @contextlib.contextmanager

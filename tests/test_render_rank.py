@@ -44,19 +44,14 @@ TINY = ManualConfig(min_steps=3, max_steps=4)
 
 
 @pytest.fixture(scope="module")
-def tiny_data(tmp_path_factory, generate_quietly):
+def tiny_data(tmp_path_factory, halves_dataset):
     """4 manuals of 3 steps at 128 px: 2 train, 2 val (master seed 3)."""
     from legoeca.noise import NoiseConfig
 
-    return generate_quietly(
-        tmp_path_factory.mktemp("rank") / "data",
-        manuals=4,
-        seed=3,
-        shard_size=2,
-        splits=(0.5, 0.5, 0.0),
-        part_crop=16,
-        noise=NoiseConfig.parse("gaussian:sigma=0/250,per=manual,copies=1"),
-        manual=ManualConfig(image_size=SIZE, min_steps=3, max_steps=3, mean_steps=3),
+    noise = NoiseConfig.parse("gaussian:sigma=0/250,per=manual,copies=1")
+    out = tmp_path_factory.mktemp("rank") / "data"
+    return halves_dataset(
+        out, steps=3, image_size=SIZE, manuals=4, seed=3, part_crop=16, noise=noise
     )
 
 

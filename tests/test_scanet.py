@@ -94,19 +94,10 @@ def one_thread():
 
 
 @pytest.fixture(scope="module")
-def tiny_data(tmp_path_factory, generate_quietly):
+def tiny_data(tmp_path_factory, halves_dataset):
     """2 manuals of 2 steps at 64 px, one in train and one in val (master seed 0)."""
-    from legoeca.manual import ManualConfig
-
-    return generate_quietly(
-        tmp_path_factory.mktemp("scanet") / "data",
-        manuals=2,
-        seed=0,
-        shard_size=2,
-        splits=(0.5, 0.5, 0.0),
-        part_crop=32,
-        manual=ManualConfig(image_size=64, min_steps=2, max_steps=2, mean_steps=2),
-    )
+    out = tmp_path_factory.mktemp("scanet") / "data"
+    return halves_dataset(out, steps=2, image_size=64, manuals=2, seed=0, part_crop=32)
 
 
 @pytest.fixture(scope="module")

@@ -9,7 +9,6 @@ line ``Error: …`` and exit with status 2.
 
 from __future__ import annotations
 
-import os
 import sys
 from pathlib import Path
 
@@ -276,7 +275,7 @@ def run(
         cpu_limit_s=cpu_limit,
         corrector_options=options,
     )
-    manuals = source.manuals(chosen, seed, min(workers, os.cpu_count() or 1))  # made here
+    manuals = source.manuals(chosen, seed)
     out = out if out is not None else Path("bench-out") / model.replace(":", "_")
     out.mkdir(parents=True, exist_ok=True)
     hidden = [p for p in (data, out) if p is not None]  # covered in the corrector's sandbox

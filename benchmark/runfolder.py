@@ -94,14 +94,13 @@ class ManualSource:
         n = DEFAULT_GENERATED if n_manuals is None else n_manuals
         return cls(generated=n, min_steps=config.min_steps, max_steps=config.max_steps)
 
-    def manuals(self, track: Track, seed: int, workers: int = 1) -> list[Manual]:
+    def manuals(self, track: Track, seed: int) -> list[Manual]:
         """The manuals themselves, the same when the run is made and when its report draws
-        them again: generated from run seed ``seed`` on ``track`` (on ``workers`` processes),
-        or read from the dataset."""
+        them again: generated from run seed ``seed`` on ``track``, or read from the dataset."""
         if self.data is not None:
             return dataset_manuals(self.data, self.split, self.limit)
         config = track.generator_config(self.min_steps, self.max_steps)
-        return track.generated(int(self.generated or 0), seed, config, workers)
+        return track.generated(int(self.generated or 0), seed, config)
 
     def to_record(self, manuals: list[Manual]) -> dict:
         """The ``config.source`` of results.json (``manuals``: the run's, in order; the first

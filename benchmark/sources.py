@@ -11,40 +11,14 @@ from legoeca.seeds import BENCH_SEED_BASE, bench_manual_seeds
 
 
 def generated_manuals(
-    n: int,
-    seed: int,
-    config: ManualConfig | None = None,
-    base: int = BENCH_SEED_BASE,
-    workers: int = 1,
+    n: int, seed: int, config: ManualConfig | None = None, base: int = BENCH_SEED_BASE
 ) -> list[Manual]:
     """``n`` procedural test manuals of run seed ``seed``, disjoint from any training manual
-    (:func:`legoeca.seeds.bench_manual_seeds` from ``base``; pure in the seed), made on
-    ``workers`` local processes when there are enough of them to pay for the start."""
+    (:func:`legoeca.seeds.bench_manual_seeds` from ``base``; pure in the seed)."""
     try:
         seeds = bench_manual_seeds(n, seed, base)
     except ValueError as exc:
         raise BenchError(str(exc)) from None
-    if workers <= 1 or n < PARALLEL_FROM * workers:
-        return [generate_manual(s, config) for s in seeds]
-    from legoeca.executors import ExecutorConfig, LocalExecutor
-
-    size = -(-n // (4 * workers))
-    chunks = [seeds[i : i + size] for i in range(0, n, size)]
-    done = dict(
-        LocalExecutor(ExecutorConfig(workers=workers)).map_unordered(
-            _generate_chunk,
-            [(c, config) for c in chunks],
-            [f"manuals of seeds {c[0]}..{c[-1]}" for c in chunks],
-        )
-    )
-    return [m for i in range(len(chunks)) for m in done[i]]
-
-
-#: Manuals per worker below which generating them here is quicker than starting processes.
-PARALLEL_FROM = 8
-
-
-def _generate_chunk(seeds: list[int], config: ManualConfig | None) -> list[Manual]:
     return [generate_manual(s, config) for s in seeds]
 
 

@@ -221,17 +221,6 @@ def test_bench_seeds_are_disjoint_from_training_seeds():
         generated_manuals(0, 0)
 
 
-def test_generated_manuals_are_the_same_on_two_processes():
-    """Made on worker processes (enough manuals to take that path), in the same order."""
-    from benchmark.sources import PARALLEL_FROM
-
-    config = ManualConfig(min_steps=2, max_steps=3, mean_steps=2)
-    n = 2 * PARALLEL_FROM + 3
-    here = generated_manuals(n, 4, config)
-    assert generated_manuals(n, 4, config, workers=2) == here
-    assert [m.seed for m in here] == bench_manual_seeds(n, 4)
-
-
 def test_bad_corrector_answers_are_errors(manuals):
     with pytest.raises(BenchError, match="decisions"):
         run(manuals[:1], "test_protocol:SHORT")

@@ -47,7 +47,7 @@ __all__ = [
 
 BIG = np.float32(3 * 255.0**2)  # cost of a pixel that falls outside the image
 BITS = 20  # bits per coordinate when candidate rows are packed into one int64
-CHUNK = 256  # candidate offsets scored together by the cheap pass (keeps arrays in cache)
+CHUNK = 256  # fewest candidate offsets the cheap pass scores together (more for small samples)
 HARD_REASONS = ("overlaps the shape", "outside the 130³ grid", "below the ground")
 
 

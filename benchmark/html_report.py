@@ -223,6 +223,7 @@ def steps_data(runs: list[Run], out_dir: Path) -> dict:
                     "pic": found is not None,
                     "asmBox": None if found is None else found["asm"],
                     "corBox": None if found is None else found["cor"],
+                    "same": {} if found is None else found.get("same", {}),
                 }
             )
         steps.append(entry)

@@ -22,9 +22,10 @@ SAMPLE_ONE_IN = 10  # browse: 1 in 10 of the steps where nothing went wrong
 #: the side of a thumbnail in pixels, per rule (at most the run's image size): browse draws
 #: fewer, smaller pictures (docs/guide/benchmark.md, "Report")
 THUMBS = {"browse": 128, "all": 256, "none": 0}
-#: how a rule's thumbnails are encoded: JPEG quality of the noisy copy, and whether renders
-#: are palette PNGs (lossless, as renders have under 256 colours); ``all`` is as before
-_ENCODING = {"browse": (40, True), "all": (60, False), "none": (60, False)}
+#: how a rule's thumbnails are encoded: JPEG quality of the noisy copy, whether renders are
+#: palette PNGs (lossless, as renders have under 256 colours), and whether a picture equal to
+#: another of its step is left out for it (benchmark.steps.SHARED); ``all`` is as before
+_ENCODING = {"browse": (40, True, True), "all": (60, False, False), "none": (60, False, False)}
 #: a step index from before the rules (steps.json version 1) drew every step
 OLD_RULE = "all"
 
@@ -67,9 +68,10 @@ def chosen_steps(df: pd.DataFrame, rule: str, run_seed: int) -> dict[str, list[i
 
 
 def encoding(rule: str) -> dict:
-    """The encoding of ``rule``'s thumbnails: ``{"quality": JPEG quality, "palette": bool}``."""
-    quality, palette = _ENCODING[rule]
-    return {"quality": quality, "palette": palette}
+    """The encoding of ``rule``'s thumbnails: ``{"quality": JPEG quality, "palette": bool,
+    "share": bool}``."""
+    quality, palette, share = _ENCODING[rule]
+    return {"quality": quality, "palette": palette, "share": share}
 
 
 def rule_note(rule: str) -> str:

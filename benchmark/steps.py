@@ -33,7 +33,13 @@ from legoeca.noise import NoiseConfig
 from legoeca.shards.writer import sha256_file
 
 INDEX = "steps.json"
-INDEX_VERSION = 2  # 2: the rule and ``None`` boxes for steps not drawn; 1 drew every step
+#: 3: a step's pictures equal to another of its pictures are not written (``same``); 2: the
+#: rule and ``None`` boxes for steps not drawn; 1 drew every step
+INDEX_VERSION = 3
+#: a picture that may stand for another of its step when their pixels are equal: a clean
+#: manual's noisy copy is its manual image, and a step the corrector left as it was has its
+#: corrected render equal to the assembler's
+SHARED = {"noisy": "manual", "cor": "asm"}
 #: each picture of a step: its file suffix (renders are flat colour: PNG; noise: JPEG)
 KINDS: dict[str, str] = {"manual": "png", "noisy": "jpg", "asm": "png", "cor": "png"}
 JPEG_QUALITY = 60  # noise does not compress: 60 keeps it visible at about 15 kB
@@ -238,10 +244,23 @@ def manual_step_pictures(
         (folder / mid).mkdir(parents=True, exist_ok=True)
     frames = step_frames(manual, rows, config, renderer, noise, ks)
     for k, (images, found) in zip(ks, frames, strict=True):
-        for kind, image in images.items():
-            _save(_thumbnail(image, side), folder / step_file(mid, k, kind), plan)
-        out[k] = found
+        thumbs = {kind: _thumbnail(image, side) for kind, image in images.items()}
+        same = _same(thumbs) if plan is not None and plan.get("share") else {}
+        for kind, thumb in thumbs.items():
+            if kind not in same:
+                _save(thumb, folder / step_file(mid, k, kind), plan)
+        out[k] = {**found, "same": same} if same else found
     return out
+
+
+def _same(thumbs: dict) -> dict[str, str]:
+    """The kinds of :data:`SHARED` whose thumbnail has the very pixels of the one it may
+    stand for: those are not written, and the report shows the other file in their place."""
+    return {
+        kind: other
+        for kind, other in SHARED.items()
+        if np.array_equal(np.asarray(thumbs[kind]), np.asarray(thumbs[other]))
+    }
 
 
 def _chunk_task(
@@ -272,7 +291,7 @@ def read_index(run: Path) -> dict | None:
         index = json.loads(path.read_text())
     except (OSError, ValueError):
         return None
-    if index.get("version") not in (1, INDEX_VERSION):
+    if index.get("version") not in (1, 2, INDEX_VERSION):
         return None
     if index.get("per_part_sha256") != sha256_file(Path(run) / PER_PART):
         return None

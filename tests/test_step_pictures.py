@@ -10,6 +10,7 @@ import io
 import json
 import re
 import shutil
+from urllib.parse import unquote
 
 import numpy as np
 import pandas as pd
@@ -21,6 +22,7 @@ from benchmark.browser import find_chromium, load_page
 from benchmark.cli import main
 from benchmark.metrics import read_per_part
 from benchmark.runfolder import REPORT, STEPS
+from benchmark.setwise import manual_noises
 from benchmark.step_choice import SAMPLE_ONE_IN, chosen_steps, eventful_steps, rule_note
 from benchmark.steps import INDEX, KINDS, step_file
 from legoeca.seeds import picture_sampled
@@ -121,8 +123,10 @@ def test_browse_run_draws_exactly_the_chosen_steps(browse_run):
     for s in data["steps"]:
         m, k = s["m"], s["k"]
         drawn = k in chosen[m]
-        for kind in KINDS:
-            assert (out / STEPS / step_file(m, k, kind)).is_file() == drawn
+        same = index["boxes"][m][k].get("same", {}) if drawn else {}
+        for kind in KINDS:  # a picture equal to another of its step is not written
+            assert (out / STEPS / step_file(m, k, kind)).is_file() == (drawn and kind not in same)
+        assert s["runs"][0]["same"] == same
         assert (index["boxes"][m][k] is not None) == drawn
         assert s["runs"][0]["pic"] == drawn and s["from"] == (0 if drawn else None)
     eventful = {k for m, k in eventful_steps(df)}
@@ -144,6 +148,10 @@ def test_browse_report_in_headless_chromium(browse_run):
     drawn = sum(s["runs"][0]["pic"] for s in data["steps"])
     assert load.facts["steps"] == len(data["steps"]) and load.facts["images"] == 4 * drawn
     assert load.dom.count('class="nopic"') == len(data["steps"]) - drawn
+    sources = re.findall(r'<img src="([^"]+)"', load.dom)  # pictures stored once still show
+    assert len(sources) == 4 * drawn
+    assert all((browse_run / unquote(u)).is_file() for u in sources), sources
+    assert any(u.endswith("-manual.png") for u in sources[1::4])  # a clean noisy copy
 
 
 def pixels(data: bytes) -> np.ndarray:
@@ -156,11 +164,29 @@ def test_all_draws_every_step_and_browse_renders_are_lossless(browse_run, tmp_pa
     browse = drawn_files(copy)
     report(copy, "--step-pictures", "all")
     index = json.loads((copy / STEPS / INDEX).read_text())
-    assert index["rule"] == "all" and index["encoding"] == {"quality": 60, "palette": False}
+    assert index["rule"] == "all"
+    assert index["encoding"] == {"quality": 60, "palette": False, "share": False}
     data = page_data(copy)
     assert all(s["runs"][0]["pic"] for s in data["steps"])
     every = drawn_files(copy)
     assert len(every) == 4 * len(data["steps"])
+    browse_index = json.loads((browse_run / STEPS / INDEX).read_text())
+    config = json.loads((copy / "results.json").read_text())["config"]
+    ids = sorted(browse_index["boxes"])
+    noises = manual_noises(config["noise"], config["seed"], [int(m) for m in ids])
+    clean = {m: n.sigma_max == 0 for m, n in zip(ids, noises, strict=True)}
+    assert sorted(clean.values()) == [False, True]  # 2 manuals: one clean, one drowned
+    kept = 0
+    for m, per_step in browse_index["boxes"].items():  # left out exactly where pixels match
+        for k, found in enumerate(per_step):
+            if found is None:
+                continue
+            same = found.get("same", {})
+            assert ("noisy" in same) == clean[m]  # a clean manual's noisy copy is its image
+            renders = [pixels(every[step_file(m, k, kind)]) for kind in ("cor", "asm")]
+            assert ("cor" in same) == np.array_equal(*renders), (m, k)  # both PNGs in `all`
+            kept += "cor" in same
+    assert kept  # the random corrector left some step as the assembler made it
     for name, b in browse.items():  # both at 64 px: browse's palette PNGs hold the same pixels
         if name.endswith(".png"):
             assert Image.open(io.BytesIO(b)).mode == "P"

@@ -23,6 +23,7 @@
   }
   function pad(k) { return ("00" + k).slice(-3); }
   function src(run, s, kind) {
+    kind = s.runs[run].same[kind] || kind;  // a picture equal to another is stored once
     return D.runs[run].dir + "/" + encodeURIComponent(s.m) + "/" + pad(s.k) + "-" + kind +
       "." + D.files[kind];
   }

@@ -63,7 +63,7 @@ def test_frames_are_byte_identical_to_pyrenders_pass(renderers, seed: int) -> No
 
 
 def test_draw_order_is_far_to_near_and_stable(renderers) -> None:
-    """Nodes at one distance keep the scene's order; farther nodes come first."""
+    """Nodes at one distance keep the items' order; farther nodes come first."""
     ours, _ = renderers
     cat = default_catalog()
     manual = generate_manual(
@@ -77,7 +77,23 @@ def test_draw_order_is_far_to_near_and_stable(renderers) -> None:
     eye = scene.get_pose(scene.main_camera_node)[:3, 3]
     dist = [float(np.linalg.norm(p[:3, 3] - eye)) for _, p in order]
     assert dist == sorted(dist, reverse=True)
-    scene_rank = {id(n): k for k, n in enumerate(scene.mesh_nodes)}
+    item_rank = {id(n): k for k, n in enumerate(seg_map)}
     for (n1, _), (n2, _), d1, d2 in zip(order, order[1:], dist, dist[1:], strict=False):
         if d1 == d2:
-            assert scene_rank[id(n1)] < scene_rank[id(n2)]
+            assert item_rank[id(n1)] < item_rank[id(n2)]
+
+
+def test_parts_at_one_depth_show_the_first_item_whatever_the_scene_holds(renderers) -> None:
+    """Two copies of one part at one pose tie in distance and in depth everywhere: the first
+    item asked for shows, in both orders, whatever order pyrender's node set keeps."""
+    ours, _ = renderers
+    cat = default_catalog()
+    manual = generate_manual(5, ManualConfig(image_size=SIZE, min_steps=4, max_steps=4))
+    placed = manual.steps[0].parts[0]
+    a = scene_items([placed], cat)[0]
+    b = type(a)(a.mesh.copy(), a.transform, (0.1, 0.2, 0.9))  # another mesh, the same faces
+    for pair in ([a, b], [b, a]):
+        frame = ours.render(pair, manual.camera)
+        assert (frame.masks == 0).sum() > 50 and not (frame.masks == 1).any()
+        colour = ours.render(pair[:1], manual.camera).color
+        assert np.array_equal(frame.color, colour)

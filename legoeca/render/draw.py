@@ -7,9 +7,14 @@ which is most of a manual-sized frame on a CPU renderer (docs/reference/shards.m
 
 `install` replaces that pass, for SEG passes only, with one that issues the same GL calls
 that change anything, in the same order and with the same values: the same nodes drawn in
-the same order (pyrender's far-to-near sort, ties in its node order), the same program, the
-same matrices and id colours rounded to float32 as PyOpenGL rounds them, the same fixed state.
-The frames are byte-identical to pyrender's (tests/test_render_draw.py).
+pyrender's far-to-near order, the same program, the same matrices and id colours rounded to
+float32 as PyOpenGL rounds them, the same fixed state. The frames are byte-identical to
+pyrender's (tests/test_render_draw.py) but for one thing: nodes at the same distance are drawn
+in the order of the items asked for, where pyrender takes the order of its scene's node set,
+which follows the nodes' memory addresses. Where two such parts meet at the same depth (an
+assembler's answer may put parts on top of each other) the first one drawn shows, so
+pyrender's frame could change with what the process did before: two benchmark runs of one seed
+differed on one step that way (docs/notes/2026-12-speed-4.md).
 """
 
 from __future__ import annotations
@@ -30,11 +35,12 @@ def install(offscreen: Any) -> None:
 
 def draw_order(scene: Any, seg_node_map: dict) -> list[tuple[Any, np.ndarray]]:
     """(node, pose) of the nodes of `seg_node_map` in pyrender's drawing order: solid before
-    transparent, each group far to near from the camera, ties in the scene's node order."""
+    transparent, each group far to near from the camera; ties in `seg_node_map`'s order (the
+    items' order), never in the scene's node set's, so a frame is a function of its items."""
     cam = scene.get_pose(scene.main_camera_node)[:3, 3]
     solid, clear = [], []
-    for node in scene.mesh_nodes:
-        if node in seg_node_map and node.mesh.is_visible:
+    for node in seg_node_map:
+        if node.mesh.is_visible:
             pose = scene.get_pose(node)
             far = -np.linalg.norm(pose[:3, 3] - cam)
             (clear if node.mesh.is_transparent else solid).append((far, node, pose))

@@ -13,12 +13,12 @@ Nothing here runs while the corrector does, so nothing it can reach changes.
 
 from __future__ import annotations
 
+import bisect
 import json
 import shutil
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -56,49 +56,56 @@ class StepScene:
     after: list[Placement]  # the step's parts at the corrector's poses
 
 
-def row_pose(row: Any, who: str) -> Pose:
-    """The pose of chain ``who`` (asm, cor, alone, gt) in one per_part.csv row."""
-    return Pose(
-        float(row[f"{who}_x"]), int(row[f"{who}_y"]), float(row[f"{who}_z"]), int(row[f"{who}_yaw"])
-    )
-
-
 def step_scene(manual: Manual, rows: pd.DataFrame, step: int) -> StepScene:
     """The scenes of step ``step`` of ``manual`` (``rows``: that manual's per_part.csv rows)."""
+    return manual_scenes(manual, rows)[step]
+
+
+def manual_scenes(manual: Manual, rows: pd.DataFrame) -> list[StepScene]:
+    """:func:`step_scene` of every step of ``manual``, reading the rows once."""
     rows = rows.sort_values(["step", "part"], kind="stable")
     color_of = {
         (int(k), int(i)): p.color for k, s in enumerate(manual.steps) for i, p in enumerate(s.parts)
     }
+    steps = rows["step"].astype(int).tolist()
+    keys = zip(steps, rows["part"].astype(int).tolist(), strict=True)
+    colors = [color_of[key] for key in keys]
+    ids = rows["part_id"].astype(str).tolist()
 
-    def placed(frame: pd.DataFrame, who: str) -> list[Placement]:
+    def placed(who: str) -> list[Placement]:
+        cols = [rows[f"{who}_{c}"].tolist() for c in ("x", "y", "z", "yaw")]
         return [
-            Placement(
-                str(r["part_id"]), row_pose(r, who), color_of[(int(r["step"]), int(r["part"]))]
-            )
-            for _, r in frame.iterrows()
+            Placement(i, Pose(float(x), int(y), float(z), int(yaw)), c)
+            for i, x, y, z, yaw, c in zip(ids, *cols, colors, strict=True)
         ]
 
-    cur = rows[rows.step == step]
-    return StepScene(
-        truth=[p for s in manual.steps[: step + 1] for p in s.parts],
-        history=placed(rows[rows.step < step], "cor"),
-        before=placed(cur, "asm"),
-        after=placed(cur, "cor"),
-    )
+    asm, cor = placed("asm"), placed("cor")
+    out, truth = [], []
+    for k, s in enumerate(manual.steps):
+        truth = truth + list(s.parts)
+        a, b = bisect.bisect_left(steps, k), bisect.bisect_right(steps, k)
+        out.append(StepScene(truth=truth, history=cor[:a], before=asm[a:b], after=cor[a:b]))
+    return out
 
 
 def boxes(masks: np.ndarray, indices: Iterable[int]) -> dict[int, tuple[int, int, int, int]]:
-    """Pixel boxes (left, top, right, bottom) of the visible pixels of some render items."""
+    """Pixel boxes (left, top, right, bottom) of the visible pixels of some render items (the
+    extremes of each item's pixels grown by 2), all found in one pass over the masks."""
+    from scipy import ndimage
+
+    wanted = sorted({int(i) for i in indices})
+    if not wanted:
+        return {}
+    lo, hi = wanted[0], wanted[-1]
+    labels = masks.astype(np.int32) - (lo - 1)  # items lo..hi -> labels 1..hi - lo + 1
+    labels[(masks < lo) | (masks > hi)] = 0
+    found = ndimage.find_objects(labels, max_label=hi - lo + 1)
     out = {}
-    for i in indices:
-        rows, cols = np.nonzero(masks == i)
-        if len(rows):
-            out[i] = (
-                int(cols.min()) - 2,
-                int(rows.min()) - 2,
-                int(cols.max()) + 2,
-                int(rows.max()) + 2,
-            )
+    for i in wanted:
+        box = found[i - lo]
+        if box is not None:
+            rows, cols = box
+            out[i] = (cols.start - 2, rows.start - 2, cols.stop - 1 + 2, rows.stop - 1 + 2)
     return out
 
 
@@ -198,10 +205,11 @@ def step_frames(
     style = track_of(config).drawing()  # the manual image as the run drew it
     cam = manual.camera
     keep = None if only is None else set(only)
+    scenes = manual_scenes(manual, rows)
     for k, step in enumerate(manual.steps):
         if keep is not None and k not in keep:
             continue
-        scene = step_scene(manual, rows, k)
+        scene = scenes[k]
         truth = renderer.render(scene_items(scene.truth), cam, depth=False, reuse=True, style=style)
         rng = bench_noise_rng(int(config["seed"]), manual.seed, k)
         noisy, _ = apply_noise(truth.color, rng, noise)

@@ -214,7 +214,14 @@ def _add_gaussian(image, z, sigma, mean, out):  # pragma: no cover - compiled
 def apply_noise(
     image: np.ndarray, rng: np.random.Generator, config: NoiseConfig
 ) -> tuple[np.ndarray, dict]:
-    """Draw a sigma from the config, add that noise; return the noisy image and its params."""
+    """Draw a sigma from the config, add that noise; return the noisy image and its params.
+
+    Gaussian noise of sigma 0 and mean 0 adds exactly 0 to every pixel, so the image is
+    copied without drawing the noise: the same pixels, but ``rng`` then stands where the sigma
+    draw left it (every caller gives each image a stream of its own, legoeca.seeds)."""
     sigma = config.sample_sigma(rng)
-    noisy = add_noise(image, rng, config.model, sigma, config.mean)
+    if config.model == "gaussian" and sigma == 0 and config.mean == 0 and image.dtype == np.uint8:
+        noisy = image.copy()
+    else:
+        noisy = add_noise(image, rng, config.model, sigma, config.mean)
     return noisy, {"model": config.model, "sigma": sigma, "mean": float(config.mean)}

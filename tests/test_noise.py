@@ -151,3 +151,16 @@ def test_the_card_writes_a_noise_text_that_reads_back(text):
 
     config = NoiseConfig.parse(text)
     assert NoiseConfig.parse(noise_text(config.to_dict())) == config
+
+
+def test_zero_sigma_gives_the_noise_models_own_pixels():
+    """apply_noise copies the image for gaussian sigma 0, mean 0 without drawing the noise:
+    the pixels add_noise would give; a mean or another sigma still draws."""
+    image = np.random.default_rng(5).integers(0, 256, (64, 64, 3), dtype=np.uint8)
+    clean = NoiseConfig.parse("gaussian:sigma=0")
+    got, params = apply_noise(image, np.random.default_rng(6), clean)
+    assert params["sigma"] == 0 and got is not image
+    assert np.array_equal(got, add_noise(image, np.random.default_rng(6), "gaussian", 0.0))
+    assert np.array_equal(got, image)
+    shifted = NoiseConfig.parse("gaussian:sigma=0,mean=3")
+    assert not np.array_equal(apply_noise(image, np.random.default_rng(6), shifted)[0], image)

@@ -275,7 +275,7 @@ def run(
         cpu_limit_s=cpu_limit,
         corrector_options=options,
     )
-    manuals = source.manuals(chosen, seed)
+    manuals = source.manuals(chosen, seed, workers if executor == "local" else 1)
     out = out if out is not None else Path("bench-out") / model.replace(":", "_")
     out.mkdir(parents=True, exist_ok=True)
     hidden = [p for p in (data, out) if p is not None]  # covered in the corrector's sandbox

@@ -48,7 +48,7 @@ def with_pictures(
     run.index = ensure_step_pictures(
         run.folder,
         run.per_part,
-        manuals_of or (lambda: run_manuals(run.config)),
+        manuals_of or (lambda: run_manuals(run.config, workers)),
         run.config,
         workers,
         progress,

@@ -94,13 +94,14 @@ class ManualSource:
         n = DEFAULT_GENERATED if n_manuals is None else n_manuals
         return cls(generated=n, min_steps=config.min_steps, max_steps=config.max_steps)
 
-    def manuals(self, track: Track, seed: int) -> list[Manual]:
+    def manuals(self, track: Track, seed: int, workers: int = 1) -> list[Manual]:
         """The manuals themselves, the same when the run is made and when its report draws
-        them again: generated from run seed ``seed`` on ``track``, or read from the dataset."""
+        them again: generated from run seed ``seed`` on ``track`` (on ``workers`` processes),
+        or read from the dataset."""
         if self.data is not None:
             return dataset_manuals(self.data, self.split, self.limit)
         config = track.generator_config(self.min_steps, self.max_steps)
-        return track.generated(int(self.generated or 0), seed, config)
+        return track.generated(int(self.generated or 0), seed, config, workers)
 
     def to_record(self, manuals: list[Manual]) -> dict:
         """The ``config.source`` of results.json (``manuals``: the run's, in order; the first
@@ -137,10 +138,11 @@ class ManualSource:
         raise BenchError(f"{RESULTS} config.source {record!r}: neither generated nor data")
 
 
-def run_manuals(config: dict) -> list[Manual]:
-    """The manuals a run was made on, rebuilt from its results.json ``config``."""
+def run_manuals(config: dict, workers: int = 1) -> list[Manual]:
+    """The manuals a run was made on, rebuilt from its results.json ``config`` (on
+    ``workers`` processes)."""
     source = ManualSource.from_record(config.get("source", {}))
-    return source.manuals(track_of(config), int(config["seed"]))
+    return source.manuals(track_of(config), int(config["seed"]), workers)
 
 
 @dataclass

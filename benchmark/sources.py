@@ -11,14 +11,34 @@ from legoeca.seeds import BENCH_SEED_BASE, bench_manual_seeds
 
 
 def generated_manuals(
-    n: int, seed: int, config: ManualConfig | None = None, base: int = BENCH_SEED_BASE
+    n: int,
+    seed: int,
+    config: ManualConfig | None = None,
+    base: int = BENCH_SEED_BASE,
+    workers: int = 1,
 ) -> list[Manual]:
     """``n`` procedural test manuals of run seed ``seed``, disjoint from any training manual
-    (:func:`legoeca.seeds.bench_manual_seeds` from ``base``; pure in the seed)."""
+    (:func:`legoeca.seeds.bench_manual_seeds` from ``base``; pure in the seed), made on
+    ``workers`` local processes (each manual is a pure function of its seed, so the same)."""
     try:
         seeds = bench_manual_seeds(n, seed, base)
     except ValueError as exc:
         raise BenchError(str(exc)) from None
+    if workers <= 1 or len(seeds) <= 1:
+        return _make_manuals(seeds, config)
+    from legoeca.executors import ExecutorConfig, open_executor
+
+    size = -(-len(seeds) // (4 * workers))
+    chunks = [seeds[i : i + size] for i in range(0, len(seeds), size)]
+    made: dict[int, list[Manual]] = {}
+    with open_executor(ExecutorConfig(workers=workers)) as pool:
+        names = [f"manuals {c[0]}..{c[-1]}" for c in chunks]
+        for i, part in pool.map_unordered(_make_manuals, [(c, config) for c in chunks], names):
+            made[i] = part
+    return [m for i in range(len(chunks)) for m in made[i]]
+
+
+def _make_manuals(seeds: list[int], config: ManualConfig | None) -> list[Manual]:
     return [generate_manual(s, config) for s in seeds]
 
 

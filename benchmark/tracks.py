@@ -81,11 +81,12 @@ class Track:
         except ValueError as exc:
             raise BenchError(f"--min-steps/--max-steps: {exc}") from None
 
-    def generated(self, n: int, seed: int, config: ManualConfig) -> list[Manual]:
-        """The track's ``n`` generated manuals of run seed ``seed``, drawn with ``config``."""
+    def generated(self, n: int, seed: int, config: ManualConfig, workers: int = 1) -> list[Manual]:
+        """The track's ``n`` generated manuals of run seed ``seed``, drawn with ``config`` (on
+        ``workers`` processes: the same manuals)."""
         from benchmark.sources import generated_manuals
 
-        return generated_manuals(n, seed, config, self.seed_base)
+        return generated_manuals(n, seed, config, self.seed_base, workers)
 
 
 TRACKS = {

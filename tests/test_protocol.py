@@ -221,6 +221,16 @@ def test_bench_seeds_are_disjoint_from_training_seeds():
         generated_manuals(0, 0)
 
 
+def test_generated_manuals_are_the_same_on_worker_processes():
+    """Made on 2 local processes, the manuals are equal, pickle for pickle, in seed order."""
+    import pickle
+
+    one = generated_manuals(5, 7, TINY)
+    two = generated_manuals(5, 7, TINY, workers=2)
+    assert [m.seed for m in two] == bench_manual_seeds(5, 7)
+    assert [pickle.dumps(m) for m in two] == [pickle.dumps(m) for m in one]
+
+
 def test_bad_corrector_answers_are_errors(manuals):
     with pytest.raises(BenchError, match="decisions"):
         run(manuals[:1], "test_protocol:SHORT")

@@ -134,3 +134,16 @@ def test_paper_positions_keep_the_part_inside_the_grid(parts):
         want = np.clip([x, y, z], lo, hi)
         want[1] -= (want[1] - 16) % 2 if want[1] == hi[1] else -((want[1] - 16) % 2)
         assert pose_bins(pose) == tuple(int(v) for v in want)
+
+
+def test_same_yaw_of_seat_rows_is_the_parts_own_equivalence():
+    """The per-row yaw test the seat policies use equals `Part.yaws_equivalent` row by row,
+    for every part of the catalog and every yaw."""
+    from benchmark.scanet.policy import _same_yaw
+
+    rows = np.zeros((9, 4), np.int64)
+    rows[:, 3] = [0, 1, 2, 3, 3, 2, 1, 0, 2]
+    for part in default_catalog():
+        for yaw in range(4):
+            want = [part.yaws_equivalent(int(y), yaw) for y in rows[:, 3]]
+            assert _same_yaw(part, rows, yaw).tolist() == want, (part.id, yaw)

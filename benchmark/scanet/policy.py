@@ -95,8 +95,10 @@ def _at(rows: np.ndarray, pose: Pose) -> np.ndarray:
 
 
 def _same_yaw(part: Part, rows: np.ndarray, yaw: int) -> np.ndarray:
-    """Which seat rows (C, 4) have a yaw equivalent to `yaw` under the part's symmetry."""
-    return np.array([part.yaws_equivalent(int(y), yaw) for y in rows[:, 3]], bool)
+    """Which seat rows (C, 4) have a yaw equivalent to `yaw` under the part's symmetry (the
+    answer for each of the 4 yaws, looked up per row)."""
+    same = np.array([part.yaws_equivalent(y, yaw) for y in range(4)], bool)
+    return same[np.asarray(rows[:, 3], np.int64) % 4]
 
 
 def best_seat(part: Part, current: Pose, heads: PartHeads, status: str) -> Pose | None:

@@ -708,10 +708,11 @@ def test_shipped_weights_load_and_run_end_to_end(tmp_path):
     path = shipped.weights_path()
     assert hashlib.sha256(path.read_bytes()).hexdigest() == card["sha256"]
     model, state = load_model(path, torch.device("cpu"))
-    # the card's config as trained; keys newer than the weights load at their defaults, which
-    # keep the recipe they were trained with (docs/models/scanet.md "Deviations")
+    # the card's config as trained: the mended `small` recipe (docs/models/scanet.md
+    # "Deviations", "The recipe's mends")
     assert "optimizer" not in state and model.config == ScanetConfig.from_dict(card["config"])
-    assert not model.config.status_evidence and model.config.select == "loss"
+    assert model.config.status_evidence and model.config.select == "policy"
+    assert model.config.status_weighting == "share" and model.config.schedule == "cosine"
     assert card["policy"] in ("paper", "seat-position", "seat-check", "seats")
     args = ["run", "scanet", "--manuals", "1", "--min-steps", "2", "--max-steps", "2"]
     args += ["--image-size", "64", "--points-per-part", "20", "--pictures", "0", "--no-progress"]
@@ -801,3 +802,34 @@ def test_best_checkpoint_follows_the_configs_selection(
     train(TrainOptions(tiny_data, config, tmp_path, epochs=3, progress=False))
     assert load_checkpoint(tmp_path / "best.pt")["epoch"] == best_epoch
     assert load_checkpoint(tmp_path / "last.pt")["epoch"] == 2
+
+
+def test_shipped_card_has_the_whole_runs_curves_and_names_the_best_epoch(
+    tiny_data, tiny_config, tmp_path, monkeypatch
+):
+    """`shipped.ship` of a best.pt from before the run's last epoch: the checkpoint is that
+    epoch's, the card's val curves are every epoch's (last.pt's), and its page says both."""
+    from benchmark.scanet import shipped
+    from benchmark.scanet import train as train_module
+    from benchmark.scanet.engine import EVAL_COLUMNS
+
+    planted = iter([(1.0, 0.50), (0.5, 0.40), (2.0, 0.60)])
+
+    def evaluate(*args, **kwargs):
+        loss, acc = next(planted)
+        return {**dict.fromkeys(EVAL_COLUMNS, 0.5), "val_loss": loss, "val_best_acc": acc}
+
+    monkeypatch.setattr(train_module, "evaluate", evaluate)
+    config = dataclasses.replace(load_config(str(tiny_config)), select="loss")
+    run = tmp_path / "run"
+    train(TrainOptions(tiny_data, config, run, epochs=3, progress=False))
+    best = {"policy": "seats", "threshold": 0.7, "val_acc": 0.5}
+    (run / "tune.json").write_text(json.dumps({"rows": [best], "best": best, "assembler_acc": 0.4}))
+    monkeypatch.setattr(shipped, "WEIGHTS_DIR", tmp_path / "weights")
+    out = shipped.ship(run / "best.pt", run / "tune.json", "t", {"training_seconds": 60.0})
+    info = json.loads((tmp_path / "weights" / "t.json").read_text())
+    assert load_checkpoint(out)["epoch"] == 1 and info["epoch"] == 2
+    assert [r["epoch"] for r in info["val_curves"]] == [1, 2, 3]
+    page = (tmp_path / "weights" / "t.md").read_text()
+    assert "3 epochs in 1 min, the checkpoint of epoch 2" in page
+    assert info["policy"] == "seats" and info["threshold"] == 0.7

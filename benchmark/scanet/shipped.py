@@ -11,7 +11,7 @@ from pathlib import Path
 from benchmark.errors import BenchError
 
 WEIGHTS_DIR = Path(__file__).parent / "weights"
-DEFAULT = "small-eca40"
+DEFAULT = "small-eca-mixed"
 
 
 def card(name: str = DEFAULT) -> dict:
@@ -51,13 +51,16 @@ def ship(checkpoint: Path, tune_json: Path, name: str, card_fields: dict) -> Pat
     """Write shipped weights `name` from a training run: the checkpoint without its optimiser
     state (weights, config, history, dataset, versions), and its card: `card_fields` (data
     command, seeds, training time, …) with the policy and threshold of the val sweep
-    (`legoeca-bench train scanet tune`) and the val curves of the run."""
+    (`legoeca-bench train scanet tune`) and the val curves of the whole run (its last.pt's,
+    when it is beside `checkpoint`)."""
     import torch
 
     from .checkpoint import load_checkpoint, save_checkpoint
 
     state = load_checkpoint(checkpoint)
     state.pop("optimizer", None)
+    last = Path(checkpoint).with_name("last.pt")  # the whole run's curves, past the best epoch
+    curves = load_checkpoint(last)["history"] if last.is_file() else state["history"]
     sweep = json.loads(Path(tune_json).read_text())
     WEIGHTS_DIR.mkdir(parents=True, exist_ok=True)
     out = WEIGHTS_DIR / f"{name}.pt"
@@ -70,7 +73,7 @@ def ship(checkpoint: Path, tune_json: Path, name: str, card_fields: dict) -> Pat
         "epoch": state["epoch"] + 1,
         "dataset": state["dataset"],
         "versions": state["versions"],
-        "val_curves": state["history"],
+        "val_curves": curves,
         "val_sweep": sweep["rows"],
         "policy": sweep["best"]["policy"],
         "threshold": sweep["best"]["threshold"],
@@ -91,8 +94,9 @@ def card_markdown(info: dict) -> str:
         "",
         f"- data: `{info.get('data_command', '?')}` ({info.get('noise', '')})",
         f"- prepared: `{info.get('prepare_command', '?')}`",
-        f"- trained: `{info.get('train_command', '?')}`, {info['epoch']} epochs, "
-        f"{info.get('training_seconds', 0) / 60:.0f} min ({info.get('machine', '')})",
+        f"- trained: `{info.get('train_command', '?')}`, {len(info['val_curves'])} epochs in "
+        f"{info.get('training_seconds', 0) / 60:.0f} min, the checkpoint of epoch "
+        f"{info['epoch']} ({info.get('machine', '')})",
         f"- seeds: {info.get('seeds')}; examples: {info['dataset'].get('train_examples')} train, "
         f"{info['dataset'].get('val_examples')} val",
         f"- policy: `{info['policy']}`, threshold {info['threshold']}, chosen with "
@@ -101,14 +105,16 @@ def card_markdown(info: dict) -> str:
         f"{info['val_assembler_acc']:.4f}",
         f"- sha256 of the checkpoint: `{info['sha256']}`",
         "",
-        "| epoch | train loss | val loss | status acc | majority | seats policy | assembler |",
-        "|---|---|---|---|---|---|---|",
+        "| epoch | train loss | val loss | status acc | status AUC | majority | seats policy | "
+        "assembler |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for r in info["val_curves"]:
         lines.append(
             f"| {r['epoch']} | {r['train_loss']:.3f} | {r['val_loss']:.3f} | "
-            f"{r['val_status_acc']:.3f} | {r['val_majority_acc']:.3f} | "
-            f"{r.get('val_seats_acc', float('nan')):.3f} | {r['val_assembler_acc']:.3f} |"
+            f"{r['val_status_acc']:.3f} | {r.get('val_status_auc', float('nan')):.3f} | "
+            f"{r['val_majority_acc']:.3f} | {r.get('val_seats_acc', float('nan')):.3f} | "
+            f"{r['val_assembler_acc']:.3f} |"
         )
     lines += ["", "Val sweep (share of val parts left correct):", ""]
     lines += ["| policy | threshold | val acc |", "|---|---|---|"]

@@ -99,10 +99,12 @@ def card_markdown(info: dict) -> str:
         f"{info['epoch']} ({info.get('machine', '')})",
         f"- seeds: {info.get('seeds')}; examples: {info['dataset'].get('train_examples')} train, "
         f"{info['dataset'].get('val_examples')} val",
-        f"- policy: `{info['policy']}`, threshold {info['threshold']}, chosen with "
-        f"`{info.get('tune_command', 'tune')}` on {info.get('chosen_on', 'the val split')}: "
-        f"{info['val_acc']:.4f} of val parts correct against the assembler's "
-        f"{info['val_assembler_acc']:.4f}",
+        f"- policy: `{info['policy']}`, threshold {info.get('tune_threshold', info['threshold'])}, "
+        f"chosen with `{info.get('tune_command', 'tune')}` on "
+        f"{info.get('chosen_on', 'the val split')}: {info['val_acc']:.4f} of val parts correct "
+        f"against the assembler's {info['val_assembler_acc']:.4f}",
+        # a threshold chosen after tune, on chained val runs, says so and how
+        *([f"- threshold: {info['threshold_chosen']}"] if info.get("threshold_chosen") else []),
         f"- sha256 of the checkpoint: `{info['sha256']}`",
         "",
         "| epoch | train loss | val loss | status acc | status AUC | majority | seats policy | "

@@ -783,11 +783,9 @@ def test_tune_decides_as_the_benchmark_corrector_on_the_same_inputs(trained, tin
     assert at == len(parts) and checked > 0
 
 
-@pytest.mark.parametrize("select, best_epoch", [("policy", 2), ("loss", 1)])
-def test_best_checkpoint_follows_the_configs_selection(
-    select, best_epoch, tiny_data, tiny_config, tmp_path, monkeypatch
-):
-    """Planted val rows: epoch 2 has the lowest loss, epoch 3 the best policy accuracy."""
+def plant_val_rows(monkeypatch) -> None:
+    """Training's val rows, planted: epoch 2 has the lowest loss, epoch 3 the best policy
+    accuracy."""
     from benchmark.scanet import train as train_module
     from benchmark.scanet.engine import EVAL_COLUMNS
 
@@ -798,6 +796,14 @@ def test_best_checkpoint_follows_the_configs_selection(
         return {**dict.fromkeys(EVAL_COLUMNS, 0.5), "val_loss": loss, "val_best_acc": acc}
 
     monkeypatch.setattr(train_module, "evaluate", evaluate)
+
+
+@pytest.mark.parametrize("select, best_epoch", [("policy", 2), ("loss", 1)])
+def test_best_checkpoint_follows_the_configs_selection(
+    select, best_epoch, tiny_data, tiny_config, tmp_path, monkeypatch
+):
+    """Planted val rows: epoch 2 has the lowest loss, epoch 3 the best policy accuracy."""
+    plant_val_rows(monkeypatch)
     config = dataclasses.replace(load_config(str(tiny_config)), select=select)
     train(TrainOptions(tiny_data, config, tmp_path, epochs=3, progress=False))
     assert load_checkpoint(tmp_path / "best.pt")["epoch"] == best_epoch
@@ -810,16 +816,8 @@ def test_shipped_card_has_the_whole_runs_curves_and_names_the_best_epoch(
     """`shipped.ship` of a best.pt from before the run's last epoch: the checkpoint is that
     epoch's, the card's val curves are every epoch's (last.pt's), and its page says both."""
     from benchmark.scanet import shipped
-    from benchmark.scanet import train as train_module
-    from benchmark.scanet.engine import EVAL_COLUMNS
 
-    planted = iter([(1.0, 0.50), (0.5, 0.40), (2.0, 0.60)])
-
-    def evaluate(*args, **kwargs):
-        loss, acc = next(planted)
-        return {**dict.fromkeys(EVAL_COLUMNS, 0.5), "val_loss": loss, "val_best_acc": acc}
-
-    monkeypatch.setattr(train_module, "evaluate", evaluate)
+    plant_val_rows(monkeypatch)
     config = dataclasses.replace(load_config(str(tiny_config)), select="loss")
     run = tmp_path / "run"
     train(TrainOptions(tiny_data, config, run, epochs=3, progress=False))
@@ -833,3 +831,12 @@ def test_shipped_card_has_the_whole_runs_curves_and_names_the_best_epoch(
     page = (tmp_path / "weights" / "t.md").read_text()
     assert "3 epochs in 1 min, the checkpoint of epoch 2" in page
     assert info["policy"] == "seats" and info["threshold"] == 0.7
+    # a threshold chosen after tune replaces the sweep's only with its reason
+    with pytest.raises(BenchError, match="threshold_chosen"):
+        shipped.ship(run / "best.pt", run / "tune.json", "t", {"threshold": 0.9})
+    why = {"threshold": 0.9, "threshold_chosen": "0.9, on chained val runs"}
+    shipped.ship(run / "best.pt", run / "tune.json", "t", {"training_seconds": 60.0, **why})
+    info = json.loads((tmp_path / "weights" / "t.json").read_text())
+    assert info["threshold"] == 0.9 and info["tune_threshold"] == 0.7
+    page = (tmp_path / "weights" / "t.md").read_text()
+    assert "threshold 0.7, chosen with" in page and "- threshold: 0.9, on chained" in page

@@ -52,7 +52,11 @@ def ship(checkpoint: Path, tune_json: Path, name: str, card_fields: dict) -> Pat
     state (weights, config, history, dataset, versions), and its card: `card_fields` (data
     command, seeds, training time, …) with the policy and threshold of the val sweep
     (`legoeca-bench train scanet tune`) and the val curves of the whole run (its last.pt's,
-    when it is beside `checkpoint`)."""
+    when it is beside `checkpoint`). A `threshold` in `card_fields` replaces the sweep's only
+    with a `threshold_chosen` saying how it was chosen (e.g. on chained val runs); the sweep's
+    stays as `tune_threshold`."""
+    if "threshold" in card_fields and not card_fields.get("threshold_chosen"):
+        raise BenchError("a card threshold other than tune's needs a threshold_chosen")
     import torch
 
     from .checkpoint import load_checkpoint, save_checkpoint
@@ -76,7 +80,8 @@ def ship(checkpoint: Path, tune_json: Path, name: str, card_fields: dict) -> Pat
         "val_curves": curves,
         "val_sweep": sweep["rows"],
         "policy": sweep["best"]["policy"],
-        "threshold": sweep["best"]["threshold"],
+        "threshold": card_fields.get("threshold", sweep["best"]["threshold"]),
+        "tune_threshold": sweep["best"]["threshold"],
         "val_acc": sweep["best"]["val_acc"],
         "val_assembler_acc": sweep["assembler_acc"],
         "sha256": hashlib.sha256(out.read_bytes()).hexdigest(),
